@@ -1,0 +1,71 @@
+"""Static configuration of the environment and shared validation helpers.
+
+Everything that fixes an array shape lives in :class:`EnvConfig` (a frozen dataclass of Python values, hashable,
+usable as a ``jax.jit`` static argument). Every numeric knob that does not change a shape lives in
+:class:`marladona.env.params.EnvParams`, a pytree passed to ``reset`` / ``step``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+
+def check_range(name: str, value: Any, lo: float | None = None, hi: float | None = None,
+                *, lo_open: bool = False, hi_open: bool = False) -> None:
+    """Raise ``ValueError`` naming ``name``, ``value`` and the allowed range unless ``lo <= value <= hi``.
+
+    ``lo_open`` / ``hi_open`` make the corresponding bound strict. ``None`` means unbounded.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number") from None
+    if math.isnan(v):
+        raise ValueError(f"{name}={value!r} is NaN")
+    bad_lo = lo is not None and (v <= lo if lo_open else v < lo)
+    bad_hi = hi is not None and (v >= hi if hi_open else v > hi)
+    if bad_lo or bad_hi:
+        lb = "-inf" if lo is None else f"{lo}"
+        ub = "inf" if hi is None else f"{hi}"
+        interval = f"{'(' if lo_open or lo is None else '['}{lb}, {ub}{')' if hi_open or hi is None else ']'}"
+        raise ValueError(f"{name}={value!r} is outside the allowed range {interval}")
+
+
+def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None) -> None:
+    """Like :func:`check_range` for integers; also rejects non-integral values."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{name}={value!r} must be an integer")
+    check_range(name, value, lo, hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Static (shape-fixing) settings of the soccer environment."""
+
+    max_team_size: int = 3
+    """Agent slots per team (1..11). Active players per game are drawn at reset from
+    ``EnvParams.team_size_min..team_size_max``; unused slots are masked out."""
+    num_neighbours: int = 3
+    """N_max: closest teammates and closest opponents each agent observes (paper: 3 in training, 5 for 5v5+)."""
+    history: int = 2
+    """H: number of time steps of neighbour poses in the observation (current one included)."""
+    substeps: int = 4
+    """Physics substeps per control step (decimation); the control period is ``substeps * EnvParams.dt``."""
+    contact_iterations: int = 4
+    """Velocity-solver iterations per substep for the rigid contacts."""
+    auto_reset: bool = True
+    """Reset finished games inside ``step`` (the pre-reset observation is kept in ``info``)."""
+
+    def __post_init__(self) -> None:
+        check_int("EnvConfig.max_team_size", self.max_team_size, 1, 11)
+        check_int("EnvConfig.num_neighbours", self.num_neighbours, 1, 11)
+        check_int("EnvConfig.history", self.history, 1, 16)
+        check_int("EnvConfig.substeps", self.substeps, 1, 64)
+        check_int("EnvConfig.contact_iterations", self.contact_iterations, 1, 64)
+
+    @property
+    def num_agents(self) -> int:
+        """Agent slots of both teams: blue ``[0, max_team_size)`` then red."""
+        return 2 * self.max_team_size

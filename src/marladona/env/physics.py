@@ -1,0 +1,238 @@
+"""Planar rigid-body physics of the soccer game, one substep at a time.
+
+Layout: structure of arrays with the batch as the **last** axis (``[A, B]`` per agent component, ``[B]`` for the
+ball, pairwise terms ``[N, N, B]``), so that XLA vectorises along the batch on CPU.
+
+One substep (``dt``):
+
+1. Actuation. The velocity controller of every active agent applies a body-frame force
+   ``force_gain * (v_cmd - v)`` and a torque ``torque_gain * (w_cmd - w)``. Agents under external control get their
+   velocity imposed instead. Agents whose kickable area holds the ball push it with
+   ``kick_gain * (v_kick - v_ball)`` (summed over kickers). Velocities are integrated (explicit Euler).
+2. Rolling resistance: the ball's velocity decays at rate ``ball_damping`` (exact exponential).
+3. Contacts: disc-disc (agents and ball), disc-wall and disc-post, solved as rigid contacts on the velocity level
+   by projected Jacobi iterations with accumulated impulses: non-penetration (speculative for approaching
+   bodies, a Baumgarte bias for residual penetration beyond ``contact_slop``), restitution and Coulomb friction
+   (with the agents' spin). Positions are never teleported.
+4. Positions and yaw are integrated with the new velocities (semi-implicit Euler).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from marladona.env.params import EnvParams
+
+SPECULATIVE_MARGIN = 0.05
+"""Contacts closer than this (m) enter the solver (speculative contacts; far larger than one substep's travel)."""
+
+
+class Bodies(NamedTuple):
+    """Physics state in batch-last layout."""
+
+    x: jax.Array    # [A, B]
+    y: jax.Array    # [A, B]
+    th: jax.Array   # [A, B]
+    vx: jax.Array   # [A, B]
+    vy: jax.Array   # [A, B]
+    w: jax.Array    # [A, B]
+    bx: jax.Array   # [B]
+    by: jax.Array   # [B]
+    bvx: jax.Array  # [B]
+    bvy: jax.Array  # [B]
+
+
+class Geometry(NamedTuple):
+    """Per-game field geometry, batch-last."""
+
+    hl: jax.Array   # [B] half field length
+    hw: jax.Array   # [B] half field width
+    ghw: jax.Array  # [B] half goal width (post centres at y = +-ghw)
+
+
+class Commands(NamedTuple):
+    """Per-agent commands for one control step, batch-last."""
+
+    vx: jax.Array      # [A, B] body-frame forward velocity command (m/s)
+    vy: jax.Array      # [A, B] body-frame lateral velocity command (m/s)
+    w: jax.Array       # [A, B] yaw-rate command (rad/s)
+    kx: jax.Array      # [A, B] body-frame ball velocity command (m/s)
+    ky: jax.Array      # [A, B]
+    ext: jax.Array     # [A, B] bool: externally driven agents
+    ext_vx: jax.Array  # [A, B] imposed world-frame velocity of external agents
+    ext_vy: jax.Array  # [A, B]
+    ext_w: jax.Array   # [A, B]
+
+
+def kickable(bodies: Bodies, active: jax.Array, params: EnvParams) -> jax.Array:
+    """``[A, B]`` bool: the ball centre lies in the agent's kickable area (front, within ``kick_radius``,
+    within ``kick_half_width`` laterally)."""
+    dx = bodies.bx[None] - bodies.x
+    dy = bodies.by[None] - bodies.y
+    c, s = jnp.cos(bodies.th), jnp.sin(bodies.th)
+    xb = c * dx + s * dy
+    yb = -s * dx + c * dy
+    return active & (dx * dx + dy * dy < params.kick_radius ** 2) & (xb > 0) & (jnp.abs(yb) < params.kick_half_width)
+
+
+def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array, params: EnvParams) -> Bodies:
+    dt = params.dt
+    c, s = jnp.cos(b.th), jnp.sin(b.th)
+    # World-frame velocity command; the body-frame P controller equals k * (R v_cmd - v) in the world frame.
+    cvx = c * cmd.vx - s * cmd.vy
+    cvy = s * cmd.vx + c * cmd.vy
+    a_lin = params.force_gain / params.agent_mass * dt
+    a_rot = params.torque_gain / params.agent_inertia * dt
+    vx = b.vx + a_lin * (cvx - b.vx)
+    vy = b.vy + a_lin * (cvy - b.vy)
+    w = b.w + a_rot * (cmd.w - b.w)
+    vx = jnp.where(cmd.ext, cmd.ext_vx, vx)
+    vy = jnp.where(cmd.ext, cmd.ext_vy, vy)
+    w = jnp.where(cmd.ext, cmd.ext_w, w)
+    vx = jnp.where(active, vx, 0.0)
+    vy = jnp.where(active, vy, 0.0)
+    w = jnp.where(active, w, 0.0)
+    # Kick: force toward the commanded ball velocity while the ball is kickable.
+    kick = kickable(b, active & ~cmd.ext, params)
+    kvx = c * cmd.kx - s * cmd.ky
+    kvy = s * cmd.kx + c * cmd.ky
+    gain = params.kick_gain / params.ball_mass * dt
+    fx = jnp.sum(jnp.where(kick, kvx - b.bvx[None], 0.0), axis=0)
+    fy = jnp.sum(jnp.where(kick, kvy - b.bvy[None], 0.0), axis=0)
+    decay = jnp.exp(-ball_damping * dt)
+    bvx = (b.bvx + gain * fx) * decay
+    bvy = (b.bvy + gain * fy) * decay
+    return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
+
+
+def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvParams,
+                    iterations: int) -> Bodies:
+    """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities."""
+    dt = params.dt
+    num_a, batch = b.x.shape
+    n_bodies = num_a + 1
+    f32 = b.x.dtype
+    # Stack agents and ball: [N, B].
+    px = jnp.concatenate([b.x, b.bx[None]], 0)
+    py = jnp.concatenate([b.y, b.by[None]], 0)
+    vx = jnp.concatenate([b.vx, b.bvx[None]], 0)
+    vy = jnp.concatenate([b.vy, b.bvy[None]], 0)
+    w = jnp.concatenate([b.w, jnp.zeros((1, batch), f32)], 0)
+    act = jnp.concatenate([active, jnp.ones((1, batch), bool)], 0)
+    is_ball = jnp.arange(n_bodies) == num_a                                  # [N]
+    radius = jnp.where(is_ball, params.ball_radius, params.agent_radius)[:, None]          # [N, 1]
+    inv_m = jnp.where(act, jnp.where(is_ball[:, None], 1.0 / params.ball_mass, 1.0 / params.agent_mass), 0.0)
+    inv_i = jnp.where(act & ~is_ball[:, None], 1.0 / params.agent_inertia, 0.0)              # ball: no spin
+
+    # ---- disc-disc contacts [N(i), N(j), B]; n points from i to j ------------------------------------
+    dx = px[None, :] - px[:, None]
+    dy = py[None, :] - py[:, None]
+    dist = jnp.sqrt(dx * dx + dy * dy + 1e-12)
+    nx, ny = dx / dist, dy / dist
+    ri, rj = radius[:, None], radius[None, :]
+    sep = dist - (ri + rj)
+    off_diag = ~jnp.eye(n_bodies, dtype=bool)[..., None]
+    pair = act[:, None] & act[None, :] & off_diag & (sep < SPECULATIVE_MARGIN)
+    ball_pair = is_ball[:, None, None] | is_ball[None, :, None]
+    rest = jnp.where(ball_pair, params.restitution_agent_ball, params.restitution_agent_agent)
+    mu = jnp.where(ball_pair, params.friction_ball, params.friction_agent_agent)
+    vn0 = (vx[None, :] - vx[:, None]) * nx + (vy[None, :] - vy[:, None]) * ny
+    target = _normal_target(sep, vn0, rest, params)
+    k_n = inv_m[:, None] + inv_m[None, :]
+    k_t = k_n + ri * ri * inv_i[:, None] + rj * rj * inv_i[None, :]
+    k_n = jnp.where(pair, k_n, 1.0)
+    k_t = jnp.where(pair, k_t, 1.0)
+
+    # ---- static contacts [S, N, B]: 4 walls then 4 posts; n points from the obstacle into the body ------
+    wall_x = geo.hl + params.wall_margin
+    wall_y = geo.hw + params.wall_margin
+    ones = jnp.ones_like(px)
+    zeros = jnp.zeros_like(px)
+    w_nx = jnp.stack([-ones, ones, zeros, zeros])
+    w_ny = jnp.stack([zeros, zeros, -ones, ones])
+    w_sep = jnp.stack([wall_x - px, px + wall_x, wall_y - py, py + wall_y]) - radius[None]
+    post_x = jnp.stack([geo.hl, geo.hl, -geo.hl, -geo.hl])[:, None]       # [4, 1, B]
+    post_y = jnp.stack([geo.ghw, -geo.ghw, geo.ghw, -geo.ghw])[:, None]
+    pdx = px[None] - post_x
+    pdy = py[None] - post_y
+    pdist = jnp.sqrt(pdx * pdx + pdy * pdy + 1e-12)
+    s_nx = jnp.concatenate([w_nx, pdx / pdist])
+    s_ny = jnp.concatenate([w_ny, pdy / pdist])
+    s_sep = jnp.concatenate([w_sep, pdist - radius[None] - params.post_radius])
+    s_act = act[None] & (s_sep < SPECULATIVE_MARGIN)
+    s_mu = jnp.where(is_ball, params.friction_ball, params.friction_static)[None, :, None]
+    s_vn0 = vx[None] * s_nx + vy[None] * s_ny
+    s_target = _normal_target(s_sep, s_vn0, params.restitution_static, params)
+    s_kn = jnp.where(s_act, inv_m[None], 1.0)
+    s_kt = jnp.where(s_act, inv_m[None] + radius[None] ** 2 * inv_i[None], 1.0)
+
+    def body(_, carry):
+        vx, vy, w, lam, mu_acc, s_lam, s_mu_acc = carry
+        # disc-disc
+        rvx = vx[None, :] - vx[:, None]
+        rvy = vy[None, :] - vy[:, None]
+        vn = rvx * nx + rvy * ny
+        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) / k_n, 0.0), 0.0)
+        d_lam = lam_new - lam
+        # tangent t = (-ny, nx); relative tangential velocity at the contact point (agents spin)
+        vt = -rvx * ny + rvy * nx - w[:, None] * ri - w[None, :] * rj
+        lim = mu * lam_new
+        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt / k_t, -lim, lim), 0.0)
+        d_mu = mu_new - mu_acc
+        # impulse on j from pair (i, j): d_lam * n + d_mu * t; sum over i
+        pjx = d_lam * nx - d_mu * ny
+        pjy = d_lam * ny + d_mu * nx
+        dvx = jnp.sum(pjx, axis=0)
+        dvy = jnp.sum(pjy, axis=0)
+        dw = -jnp.sum(d_mu, axis=0) * radius
+        # static
+        s_vn = vx[None] * s_nx + vy[None] * s_ny
+        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) / s_kn, 0.0), 0.0)
+        s_dlam = s_lam_new - s_lam
+        s_vt = -vx[None] * s_ny + vy[None] * s_nx - w[None] * radius[None]
+        s_lim = s_mu * s_lam_new
+        s_mu_new = jnp.where(s_act, jnp.clip(s_mu_acc - s_vt / s_kt, -s_lim, s_lim), 0.0)
+        s_dmu = s_mu_new - s_mu_acc
+        dvx = dvx + jnp.sum(s_dlam * s_nx - s_dmu * s_ny, axis=0)
+        dvy = dvy + jnp.sum(s_dlam * s_ny + s_dmu * s_nx, axis=0)
+        dw = dw - jnp.sum(s_dmu, axis=0) * radius
+        vx = vx + inv_m * dvx
+        vy = vy + inv_m * dvy
+        w = w + inv_i * dw
+        return vx, vy, w, lam_new, mu_new, s_lam_new, s_mu_new
+
+    zero_pair = jnp.zeros_like(dx)
+    zero_static = jnp.zeros_like(s_sep)
+    vx, vy, w, *_ = jax.lax.fori_loop(0, iterations, body,
+                                      (vx, vy, w, zero_pair, zero_pair, zero_static, zero_static))
+    return b._replace(vx=vx[:num_a], vy=vy[:num_a], w=w[:num_a], bvx=vx[num_a], bvy=vy[num_a])
+
+
+def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParams) -> jax.Array:
+    """Lowest admissible separating velocity of a contact: close at most the gap this substep; push out
+    penetration beyond the slop at ``contact_erp`` per substep; bounce with the restitution when touching."""
+    dt = params.dt
+    gap_target = -sep / dt
+    push_target = params.contact_erp * jnp.maximum(-sep - params.contact_slop, 0.0) / dt
+    target = jnp.where(sep >= 0, gap_target, push_target)
+    touching = sep < params.contact_slop
+    return jnp.where(touching & (vn0 < 0), jnp.maximum(target, -restitution * vn0), target)
+
+
+def substep(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array, geo: Geometry,
+            params: EnvParams, iterations: int) -> Bodies:
+    """Advance the bodies by one physics substep ``params.dt``."""
+    b = _actuate(b, cmd, active, ball_damping, params)
+    b = _solve_contacts(b, active, geo, params, iterations)
+    dt = params.dt
+    th = b.th + dt * b.w
+    th = (th + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    return b._replace(x=b.x + dt * b.vx, y=b.y + dt * b.vy, th=th, bx=b.bx + dt * b.bvx, by=b.by + dt * b.bvy)
+
+
+def disc_remap(x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The paper's eq. 1: map the square [-1, 1]^2 onto the unit disc."""
+    return x * jnp.sqrt(1.0 - 0.5 * y * y), y * jnp.sqrt(1.0 - 0.5 * x * x)

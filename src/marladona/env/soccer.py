@@ -1,0 +1,311 @@
+"""``SoccerEnv``: reset / step / make_state over a batch of games. Composes physics, referee, observations,
+rewards and spawning; auto-reset happens here, in one place, at the end of :meth:`SoccerEnv.step`."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from marladona.config import EnvConfig
+from marladona.env import observation as obs_lib
+from marladona.env import physics, referee, reward, spawn
+from marladona.env.params import EnvParams
+from marladona.env.state import AgentObs, ExternalControl, GameState, GameStats, Observation
+
+ACTION_DIM = 5
+
+
+def as_keys(keys: Any, batch: int | None = None) -> jax.Array:
+    """Typed PRNG keys ``[B]`` from typed keys ``[B]`` or raw ``uint32`` keys ``[B, 2]``."""
+    keys = jnp.asarray(keys) if not isinstance(keys, jax.Array) else keys
+    if jnp.issubdtype(keys.dtype, jax.dtypes.prng_key):
+        out = keys
+    elif keys.dtype == jnp.uint32 and keys.ndim == 2 and keys.shape[-1] == 2:
+        out = jax.random.wrap_key_data(keys)
+    else:
+        raise ValueError(f"keys must be typed PRNG keys of shape [B] or raw uint32 keys of shape [B, 2]; got "
+                         f"dtype {keys.dtype} shape {tuple(keys.shape)}")
+    if out.ndim != 1:
+        raise ValueError(f"keys must have one key per game (shape [B]); got shape {tuple(out.shape)}")
+    if batch is not None and out.shape[0] != batch:
+        raise ValueError(f"keys has {out.shape[0]} keys but the batch has {batch} games")
+    return out
+
+
+class SoccerEnv:
+    """A batch of 2-D multi-agent soccer games (see docs/architecture.md for the full contract).
+
+    The object only holds the static :class:`EnvConfig`; it is hashable and can be a static jit argument.
+    """
+
+    def __init__(self, config: EnvConfig | None = None):
+        self.config = config if config is not None else EnvConfig()
+
+    def __hash__(self) -> int:
+        return hash(self.config)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, SoccerEnv) and other.config == self.config
+
+    def __repr__(self) -> str:
+        return f"SoccerEnv({self.config})"
+
+    # ----------------------------------------------------------------------------------------------------
+    @property
+    def num_agents(self) -> int:
+        """Agent slots of both teams (blue first)."""
+        return self.config.num_agents
+
+    @property
+    def max_team_size(self) -> int:
+        return self.config.max_team_size
+
+    @property
+    def action_dim(self) -> int:
+        return ACTION_DIM
+
+    @property
+    def default_params(self) -> EnvParams:
+        """Paper defaults, with team sizes drawn in ``[1, max_team_size]``."""
+        return EnvParams(team_size_min=1, team_size_max=self.config.max_team_size)
+
+    def control_dt(self, params: EnvParams):
+        """Seconds per control step."""
+        return self.config.substeps * params.dt
+
+    def max_steps(self, params: EnvParams) -> int:
+        """Control steps of a full game (time limit)."""
+        return int(math.ceil(round(params.episode_length_s / (self.config.substeps * params.dt), 6)))
+
+    def _max_steps_traced(self, params: EnvParams) -> jax.Array:
+        return jnp.ceil(jnp.round(params.episode_length_s / (self.config.substeps * params.dt), 4)).astype(
+            jnp.int32)
+
+    def geometry(self, level: jax.Array, params: EnvParams):
+        """Half length, half width, half goal width (m) of field levels."""
+        return spawn.field_geometry(params, level)
+
+    # ----------------------------------------------------------------------------------------------------
+    def reset(self, keys, params: EnvParams, *, field_level=None, ball_level=None,
+              team_size=None) -> tuple[GameState, Observation]:
+        """Start ``B`` fresh games, one per key. Field level, ball-spawn level and team sizes are drawn from the
+        ranges in ``params`` unless given (``[B]``, ``[B]``, ``[B, 2]``)."""
+        keys = as_keys(keys)
+        k_state, k_obs = _split2(keys)
+        state = self._reset_state(k_state, params, field_level, ball_level, team_size)
+        return state, self.observe(k_obs, state, params)
+
+    def _reset_state(self, keys, params: EnvParams, field_level, ball_level, team_size) -> GameState:
+        cfg = self.config
+        batch = keys.shape[0]
+        ks = jax.vmap(lambda k: jax.random.split(k, 5))(keys)
+        if team_size is None:
+            team_size = spawn.draw_team_size(ks[:, 0], params)
+        if field_level is None:
+            field_level = spawn.draw_level(ks[:, 1], params.field_level_min, params.field_level_max)
+        if ball_level is None:
+            ball_level = spawn.draw_level(ks[:, 2], params.ball_level_min, params.ball_level_max)
+        team_size = jnp.asarray(team_size, jnp.int32)
+        field_level = jnp.asarray(field_level, jnp.int32)
+        ball_level = jnp.asarray(ball_level, jnp.int32)
+        pose, ball_pos = spawn.spawn(ks[:, 3], cfg, params, team_size, field_level, ball_level)
+        damping = jax.vmap(lambda k: jax.random.uniform(k, (), minval=params.ball_damping_min,
+                                                        maxval=params.ball_damping_max))(ks[:, 4])
+        return self._assemble(pose, jnp.zeros_like(pose), ball_pos, jnp.zeros((batch, 2), jnp.float32),
+                              team_size, field_level, ball_level, damping, jnp.zeros((batch,), jnp.int32), params)
+
+    def _assemble(self, pose, vel, ball_pos, ball_vel, team_size, field_level, ball_level, damping, time,
+                  params: EnvParams) -> GameState:
+        cfg = self.config
+        batch = pose.shape[0]
+        active = spawn.active_mask(team_size, cfg.max_team_size)
+        _, hw, _ = spawn.field_geometry(params, field_level)
+        pose = jnp.where(active[..., None], pose, spawn.parking_pose(cfg, hw, params))
+        vel = jnp.where(active[..., None], vel, 0.0)
+        hl, _, ghw = spawn.field_geometry(params, field_level)
+        owner = referee.ownership(pose, active, ball_pos, params.ownership_radius)
+        return GameState(
+            pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, active=active, team_size=team_size,
+            field_level=field_level, ball_level=ball_level, next_field_level=field_level,
+            next_ball_level=ball_level, ball_damping=damping.astype(jnp.float32), time=time,
+            pose_hist=jnp.repeat(pose[:, None], cfg.history - 1, axis=1),
+            owner=owner, last_owner=owner,
+            in_collision=referee.collisions(pose, active, hl, ghw, params),
+            stats=GameStats.zeros(batch),
+        )
+
+    def make_state(self, agent_pose, ball_pos, team_size, *, field_level=0, agent_vel=None, ball_vel=None,
+                   ball_level=None, ball_damping=None, time=0, params: EnvParams | None = None) -> GameState:
+        """A batch of states from explicit world-frame values.
+
+        ``agent_pose [B, A, 3]`` (x, y, yaw), ``ball_pos [B, 2]``, ``team_size [B, 2]`` (the first
+        ``team_size`` slots of each team are active; other slots are parked and ignored), ``field_level``
+        (int or ``[B]``), ``agent_vel [B, A, 3]``, ``ball_vel [B, 2]`` (default 0), ``ball_damping`` (1/s,
+        default the middle of the params' range), ``time`` (control steps already played).
+        """
+        params = params if params is not None else self.default_params
+        pose = jnp.asarray(agent_pose, jnp.float32)
+        if pose.ndim != 3 or pose.shape[1:] != (self.num_agents, 3):
+            raise ValueError(f"agent_pose must have shape [B, {self.num_agents}, 3]; got {tuple(pose.shape)}")
+        batch = pose.shape[0]
+        ball_pos = _shaped("ball_pos", ball_pos, (batch, 2))
+        team_size = _shaped("team_size", team_size, (batch, 2), jnp.int32)
+        if not isinstance(team_size, jax.core.Tracer):
+            ts = jax.device_get(team_size)
+            if ts.min() < 0 or ts.max() > self.max_team_size:
+                raise ValueError(f"team_size values must be in [0, {self.max_team_size}]; got {ts.tolist()}")
+        vel = jnp.zeros_like(pose) if agent_vel is None else _shaped("agent_vel", agent_vel, pose.shape)
+        ball_vel = jnp.zeros((batch, 2)) if ball_vel is None else _shaped("ball_vel", ball_vel, (batch, 2))
+        field_level = jnp.broadcast_to(jnp.asarray(field_level, jnp.int32), (batch,))
+        ball_level = jnp.broadcast_to(jnp.asarray(params.ball_level_max if ball_level is None else ball_level,
+                                                  jnp.int32), (batch,))
+        if ball_damping is None:
+            ball_damping = 0.5 * (params.ball_damping_min + params.ball_damping_max)
+        damping = jnp.broadcast_to(jnp.asarray(ball_damping, jnp.float32), (batch,))
+        time = jnp.broadcast_to(jnp.asarray(time, jnp.int32), (batch,))
+        return self._assemble(pose, vel, ball_pos, ball_vel, team_size, field_level, ball_level, damping, time,
+                              params)
+
+    # ----------------------------------------------------------------------------------------------------
+    def observe(self, keys, state: GameState, params: EnvParams) -> Observation:
+        """Actor and critic observations of ``state`` (noise drawn from ``keys [B]``)."""
+        keys = as_keys(keys, state.batch_size)
+        clean = self._clean_obs(state, params)
+        k_actor, k_critic = _split2(keys)
+        actor = obs_lib.add_noise(clean, state.active, k_actor, params.noise_pos_actor, params.noise_vel_actor)
+        critic = obs_lib.add_noise(clean, state.active, k_critic, params.noise_pos_critic,
+                                   params.noise_vel_critic)
+        return Observation(actor=actor, critic=critic)
+
+    def _clean_obs(self, state: GameState, params: EnvParams) -> AgentObs:
+        hl, hw, ghw = spawn.field_geometry(params, state.field_level)
+        x = obs_lib.ObsInputs(pose=state.pose, vel=state.vel, pose_hist=state.pose_hist, ball_pos=state.ball_pos,
+                              ball_vel=state.ball_vel, active=state.active, team_size=state.team_size,
+                              hl=hl, hw=hw, ghw=ghw)
+        return obs_lib.clean_observation(x, self.config, params)
+
+    # ----------------------------------------------------------------------------------------------------
+    def step(self, keys, state: GameState, actions, params: EnvParams, external: ExternalControl | None = None):
+        """Advance every game by one control step.
+
+        Returns ``(state, obs, reward [B, A], terminated [B], truncated [B], info)``; games that ended are reset
+        (``info["final_obs"]`` and ``info["episode"]`` describe them before the reset).
+        """
+        cfg = self.config
+        batch, a = state.batch_size, self.num_agents
+        keys = as_keys(keys, batch)
+        actions = jnp.asarray(actions, jnp.float32)
+        if actions.shape != (batch, a, ACTION_DIM):
+            raise ValueError(f"actions must have shape [B, A, 5] = {(batch, a, ACTION_DIM)}; got "
+                             f"{tuple(actions.shape)}")
+        if external is None:
+            external = ExternalControl.none(batch, a)
+        k_obs, k_reset = _split2(keys)
+        hl, hw, ghw = spawn.field_geometry(params, state.field_level)
+
+        # --- commands, batch-last ---------------------------------------------------------------------
+        act = jnp.clip(actions, -1.0, 1.0)
+        vx, vy = physics.disc_remap(act[..., 0], act[..., 1])
+        vx = jnp.where(vx >= 0, vx * params.max_speed_forward, vx * params.max_speed_backward)
+        vy = vy * params.max_speed_lateral
+        w = act[..., 2] * params.max_yaw_rate
+        kx, ky = physics.disc_remap(act[..., 3], act[..., 4])
+        cmd = physics.Commands(vx=vx.T, vy=vy.T, w=w.T, kx=(kx * params.kick_speed_forward).T,
+                               ky=(ky * params.kick_speed_lateral).T, ext=external.agent_mask.T,
+                               ext_vx=external.agent_vel[..., 0].T, ext_vy=external.agent_vel[..., 1].T,
+                               ext_w=external.agent_vel[..., 2].T)
+        bodies = physics.Bodies(
+            x=state.pose[..., 0].T, y=state.pose[..., 1].T, th=state.pose[..., 2].T,
+            vx=state.vel[..., 0].T, vy=state.vel[..., 1].T, w=state.vel[..., 2].T,
+            bx=state.ball_pos[:, 0], by=state.ball_pos[:, 1],
+            bvx=state.ball_vel[:, 0] + external.ball_dv[:, 0], bvy=state.ball_vel[:, 1] + external.ball_dv[:, 1])
+        geo = physics.Geometry(hl=hl, hw=hw, ghw=ghw)
+        active_t = state.active.T
+
+        def sub(_, carry):
+            b, ruling = carry
+            b = physics.substep(b, cmd, active_t, state.ball_damping, geo, params, cfg.contact_iterations)
+            return referee.rule_ball(b, geo, ruling, params)
+
+        ruling0 = referee.BallRuling(goal=jnp.full((batch,), referee.NO_GOAL, jnp.int32),
+                                     out=jnp.zeros((batch,), jnp.int32))
+        bodies, ruling = jax.lax.fori_loop(0, cfg.substeps, sub, (bodies, ruling0))
+        pose = jnp.stack([bodies.x.T, bodies.y.T, bodies.th.T], -1)
+        vel = jnp.stack([bodies.vx.T, bodies.vy.T, bodies.w.T], -1)
+        pose = jnp.where(state.active[..., None], pose, state.pose)
+        ball_pos = jnp.stack([bodies.bx, bodies.by], -1)
+        ball_vel = jnp.stack([bodies.bvx, bodies.bvy], -1)
+
+        # --- referee, control-step level ----------------------------------------------------------------
+        owner = referee.ownership(pose, state.active, ball_pos, params.ownership_radius)
+        went_out = ruling.out > 0
+        last_owner = jnp.where(went_out, -1, state.last_owner)
+        passes, losses, last_owner = referee.possession_events(owner, last_owner, a)
+        in_coll = referee.collisions(pose, state.active, hl, ghw, params)
+        onset = in_coll & ~state.in_collision
+        m = cfg.max_team_size
+        coll_events = jnp.stack([onset[:, :m].sum(1), onset[:, m:].sum(1)], -1).astype(jnp.int32)
+        goal_events = (ruling.goal[:, None] == jnp.arange(2)).astype(jnp.int32)
+        owner_team = referee.team_of(owner, a)
+        owned = (owner_team[:, None] == jnp.arange(2)).astype(jnp.int32)
+        time = state.time + 1
+        terminated = ruling.goal >= 0
+        truncated = (time >= self._max_steps_traced(params)) & ~terminated
+        s = state.stats
+        stats = GameStats(score=s.score + goal_events, length=s.length + 1, ball_out=s.ball_out + ruling.out,
+                          passes=s.passes + passes, ownership_losses=s.ownership_losses + losses,
+                          collisions=s.collisions + coll_events, owned_steps=s.owned_steps + owned)
+
+        # --- rewards ------------------------------------------------------------------------------------
+        rew, terms = reward.compute_rewards(reward.RewardInputs(
+            pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, active=state.active, hl=hl,
+            goal=ruling.goal, ball_out=went_out, owner_team=owner_team, in_collision=in_coll), params)
+
+        pose_hist = jnp.concatenate([state.pose[:, None], state.pose_hist], axis=1)[:, : cfg.history - 1]
+        stepped = state.replace(pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, time=time,
+                                pose_hist=pose_hist, owner=owner, last_owner=last_owner, in_collision=in_coll,
+                                stats=stats)
+        done = terminated | truncated
+        final_obs = self._clean_obs(stepped, params)
+        if cfg.auto_reset:
+            fresh = self._reset_state(k_reset, params, stepped.next_field_level, stepped.next_ball_level, None)
+            fresh = fresh.replace(next_field_level=stepped.next_field_level,
+                                  next_ball_level=stepped.next_ball_level)
+            new_state = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), fresh, stepped)
+            clean = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), self._clean_obs(fresh, params),
+                                 final_obs)
+        else:
+            new_state, clean = stepped, final_obs
+        k_actor, k_critic = _split2(k_obs)
+        obs = Observation(
+            actor=obs_lib.add_noise(clean, new_state.active, k_actor, params.noise_pos_actor,
+                                    params.noise_vel_actor),
+            critic=obs_lib.add_noise(clean, new_state.active, k_critic, params.noise_pos_critic,
+                                     params.noise_vel_critic))
+        info = {
+            "reward_terms": terms,
+            "final_obs": final_obs,
+            "episode": stats,
+            "events": {"goal": goal_events, "ball_out": ruling.out, "pass": passes, "ownership_loss": losses,
+                       "collision": coll_events},
+        }
+        return new_state, obs, rew, terminated, truncated, info
+
+
+def _split2(keys: jax.Array) -> tuple[jax.Array, jax.Array]:
+    k = jax.vmap(jax.random.split)(keys)
+    return k[:, 0], k[:, 1]
+
+
+def _bcast(mask: jax.Array, x: jax.Array) -> jax.Array:
+    return mask.reshape(mask.shape + (1,) * (x.ndim - 1))
+
+
+def _shaped(name: str, value, shape, dtype=jnp.float32) -> jax.Array:
+    arr = jnp.asarray(value, dtype)
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name} must have shape {list(shape)}; got {list(arr.shape)}")
+    return arr

@@ -1,0 +1,4 @@
+import os
+
+# The test suite runs on CPU.
+os.environ.setdefault("JAX_PLATFORMS", "cpu")

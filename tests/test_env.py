@@ -1,0 +1,488 @@
+"""The environment: API contract, rules, rewards, physics invariants, frames, determinism."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import marladona
+from marladona.env import frames
+from marladona.env.state import LOCAL_OBS_FIELDS
+
+
+@functools.lru_cache(maxsize=None)
+def make_env(max_team_size: int = 3, num_neighbours: int = 3) -> marladona.SoccerEnv:
+    return marladona.SoccerEnv(marladona.EnvConfig(max_team_size=max_team_size, num_neighbours=num_neighbours))
+
+
+@functools.lru_cache(maxsize=None)
+def jitted(env: marladona.SoccerEnv):
+    return jax.jit(env.reset), jax.jit(env.step), jax.jit(env._clean_obs)
+
+
+@pytest.fixture(scope="module")
+def env3():
+    return make_env(3)
+
+
+def keys(batch: int, seed: int = 0):
+    return jax.random.split(jax.random.key(seed), batch)
+
+
+def scene(env, params, agents, ball, ball_vel=(0.0, 0.0), team_size=(1, 1), field_level=3, agent_vel=None):
+    """One game: ``agents`` maps slot -> (x, y, yaw); everything else is parked."""
+    pose = np.zeros((1, env.num_agents, 3), np.float32)
+    vel = np.zeros((1, env.num_agents, 3), np.float32)
+    for slot, p in agents.items():
+        pose[0, slot] = p
+    for slot, v in (agent_vel or {}).items():
+        vel[0, slot] = v
+    return env.make_state(pose, np.array([ball], np.float32), np.array([team_size]), field_level=field_level,
+                          ball_vel=np.array([ball_vel], np.float32), agent_vel=vel, params=params)
+
+
+def zero_actions(env, batch=1):
+    return jnp.zeros((batch, env.num_agents, 5))
+
+
+# --------------------------------------------------------------------------------------------------------
+# API contract
+# --------------------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("size", [1, 2, 3, 5, 11])
+def test_api_contract_fixed_sizes(size):
+    env = make_env(size, 5 if size >= 5 else 3)
+    params = env.default_params.replace(team_size_min=size, team_size_max=size)
+    reset, step, _ = jitted(env)
+    b = 3
+    state, obs = reset(keys(b), params)
+    a, n, h = env.num_agents, env.config.num_neighbours, env.config.history
+    assert a == 2 * size
+    assert obs.actor.local.shape == (b, a, 18)
+    assert obs.actor.mates.shape == (b, a, n, 4 * h) and obs.actor.mates_mask.shape == (b, a, n)
+    assert obs.critic.opps.shape == (b, a, n, 4 * h) and obs.critic.opps_mask.dtype == jnp.bool_
+    assert bool(state.active.all())
+    np.testing.assert_array_equal(np.asarray(obs.actor.mates_mask.sum(-1)), min(n, size - 1))
+    np.testing.assert_array_equal(np.asarray(obs.actor.opps_mask.sum(-1)), min(n, size))
+    act = jax.random.uniform(jax.random.key(1), (b, a, 5), minval=-1, maxval=1)
+    state, obs, rew, term, trunc, info = step(keys(b, 1), state, act, params)
+    assert rew.shape == (b, a) and rew.dtype == jnp.float32
+    assert term.shape == (b,) and trunc.shape == (b,) and term.dtype == jnp.bool_
+    assert set(info["reward_terms"]) == {"score", "ball_out", "collision", "ball_to_goal", "base_to_ball",
+                                         "ball_direction"}
+    np.testing.assert_allclose(np.asarray(sum(info["reward_terms"].values())), np.asarray(rew), atol=1e-6)
+    for leaf in jax.tree.leaves((obs, rew)):
+        assert bool(jnp.all(jnp.isfinite(leaf)))
+
+
+def test_mixed_team_sizes_in_one_batch():
+    env = make_env(11, 5)
+    params = env.default_params.replace(team_size_min=1, team_size_max=11)
+    reset, step, _ = jitted(env)
+    b = 64
+    state, obs = reset(keys(b, 3), params)
+    ts = np.asarray(state.team_size)
+    assert ts.min() == 1 and ts.max() == 11 and len(np.unique(ts[:, 0])) > 5
+    active = np.asarray(state.active)
+    np.testing.assert_array_equal(active[:, :11].sum(1), ts[:, 0])
+    np.testing.assert_array_equal(active[:, 11:].sum(1), ts[:, 1])
+    # Masks follow the sizes; inactive slots observe nothing and absent neighbours are exact zeros.
+    mates = np.asarray(obs.critic.mates_mask.sum(-1))
+    opps = np.asarray(obs.critic.opps_mask.sum(-1))
+    own = np.where(np.arange(22) < 11, ts[:, :1], ts[:, 1:])
+    other = np.where(np.arange(22) < 11, ts[:, 1:], ts[:, :1])
+    np.testing.assert_array_equal(mates, np.where(active, np.minimum(5, own - 1), 0))
+    np.testing.assert_array_equal(opps, np.where(active, np.minimum(5, other), 0))
+    assert not np.any(np.asarray(obs.actor.local)[~active])
+    assert not np.any(np.asarray(obs.actor.mates)[~np.asarray(obs.actor.mates_mask)])
+    # Counts observed are capped at count_cap = 3.
+    counts = np.asarray(obs.critic.local[..., LOCAL_OBS_FIELDS["counts"]])
+    assert counts.max() == 3
+    state, obs, rew, *_ = step(keys(b, 4), state, jnp.ones((b, 22, 5)), params)
+    assert not np.any(np.asarray(rew)[~np.asarray(state.active)])
+
+
+def test_vmap_over_params_and_batches(env3):
+    params = env3.default_params
+    outer = 2
+    many = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * outer), params)
+    many = many.replace(dense_scale=jnp.array([1.0, 0.0]))
+    k = jnp.stack([keys(4, 0)] * outer)  # same games, different params
+    state, obs = jax.vmap(env3.reset)(k, many)
+    assert state.pose.shape == (outer, 4, 6, 3)
+    act = jnp.ones((outer, 4, 6, 5)) * 0.5
+    state, obs, rew, term, trunc, info = jax.vmap(env3.step)(k, state, act, many)
+    dense = info["reward_terms"]["base_to_ball"]
+    assert float(jnp.abs(dense[1]).max()) == 0.0  # dense terms removed where dense_scale = 0
+    # Dense weights do not change the dynamics.
+    np.testing.assert_array_equal(np.asarray(state.pose[0]), np.asarray(state.pose[1]))
+
+
+def test_raw_uint32_keys_accepted_and_bad_keys_rejected(env3):
+    raw = jax.random.key_data(keys(2))
+    assert raw.shape == (2, 2)
+    s1, _ = env3.reset(raw, env3.default_params)
+    s2, _ = env3.reset(keys(2), env3.default_params)
+    np.testing.assert_array_equal(np.asarray(s1.pose), np.asarray(s2.pose))
+    with pytest.raises(ValueError, match="keys"):
+        env3.reset(jnp.zeros((2, 3), jnp.float32), env3.default_params)
+
+
+def test_bad_actions_and_state_inputs_are_named(env3):
+    state, _ = env3.reset(keys(2), env3.default_params)
+    with pytest.raises(ValueError, match=r"actions must have shape"):
+        env3.step(keys(2), state, jnp.zeros((2, 6, 4)), env3.default_params)
+    with pytest.raises(ValueError, match="agent_pose"):
+        env3.make_state(np.zeros((1, 5, 3)), np.zeros((1, 2)), np.array([[1, 1]]))
+    with pytest.raises(ValueError, match=r"team_size values must be in \[0, 3\]"):
+        env3.make_state(np.zeros((1, 6, 3)), np.zeros((1, 2)), np.array([[4, 1]]))
+
+
+def test_params_and_config_validation_name_field_value_range(env3):
+    with pytest.raises(ValueError, match=r"EnvParams.team_size_max=5 is outside the allowed range \[1, 3\]"):
+        env3.default_params.replace(team_size_max=5).validate(env3.config)
+    with pytest.raises(ValueError, match=r"EnvConfig.max_team_size=12 is outside the allowed range \[1, 11\]"):
+        marladona.EnvConfig(max_team_size=12)
+    with pytest.raises(ValueError, match="restitution_static"):
+        env3.default_params.replace(restitution_static=1.5).validate(env3.config)
+    with pytest.raises(ValueError, match="goal_widths"):
+        env3.default_params.replace(goal_widths=(1.0,)).validate(env3.config)
+    assert env3.default_params.validate(env3.config) is not None
+
+
+# --------------------------------------------------------------------------------------------------------
+# Rules and rewards
+# --------------------------------------------------------------------------------------------------------
+def test_goal_between_posts_terminates_and_rewards_the_scoring_team(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    hl, ghw = 2.7, 0.48
+    # Blue (slots 0..2) attacks +x. Two players per team, far from the ball.
+    agents = {0: (0.0, 1.0, 0.0), 1: (-1.0, -1.0, 0.0), 3: (1.0, 1.2, 0.0), 4: (-1.5, 0.5, 0.0)}
+    state = scene(env3, params, agents, (hl - 0.01, 0.2), ball_vel=(1.0, 0.0), team_size=(2, 2))
+    state, obs, rew, term, trunc, info = step(keys(1), state, zero_actions(env3), params)
+    assert bool(term[0]) and not bool(trunc[0])
+    np.testing.assert_array_equal(np.asarray(info["episode"].score[0]), [1, 0])
+    np.testing.assert_array_equal(np.asarray(info["events"]["goal"][0]), [1, 0])
+    score = np.asarray(info["reward_terms"]["score"][0])
+    goal_value = params.w_score * params.reward_scale
+    np.testing.assert_allclose(score, [goal_value, goal_value, 0, -goal_value, -goal_value, 0], rtol=1e-6)
+    assert float(rew[0, 0]) > 0.9 * goal_value and float(rew[0, 3]) < -0.9 * goal_value
+    # Auto-reset: a fresh game with zeroed counters.
+    assert int(state.time[0]) == 0 and int(state.stats.score.sum()) == 0
+    # Red scores in blue's goal.
+    state = scene(env3, params, agents, (-hl + 0.01, -0.3), ball_vel=(-1.0, 0.0), team_size=(2, 2))
+    _, _, _, term, _, info = step(keys(1), state, zero_actions(env3), params)
+    assert bool(term[0])
+    np.testing.assert_array_equal(np.asarray(info["episode"].score[0]), [0, 1])
+    assert float(info["reward_terms"]["score"][0, 3]) == pytest.approx(goal_value)
+    del ghw
+
+
+def test_ball_just_outside_post_is_out_not_goal(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    hl, ghw = 2.7, 0.72  # level 2: goal 1.44 m
+    agents = {0: (0.0, 1.0, 0.0), 3: (1.0, -1.2, 0.0)}
+    state = scene(env3, params, agents, (hl - 0.01, ghw + params.post_radius + params.ball_radius + 0.01),
+                  ball_vel=(1.0, 0.0), field_level=2)
+    state, obs, rew, term, trunc, info = step(keys(1), state, zero_actions(env3), params)
+    assert not bool(term[0])
+    assert int(info["events"]["ball_out"][0]) == 1 and int(state.stats.ball_out[0]) == 1
+    np.testing.assert_allclose(np.asarray(state.ball_pos[0, 0]), hl - params.out_respawn_inset, atol=1e-6)
+    np.testing.assert_allclose(np.asarray(state.ball_vel[0]), 0.0, atol=1e-6)
+    out = np.asarray(info["reward_terms"]["ball_out"][0])
+    np.testing.assert_allclose(out[[0, 3]], -params.w_ball_out * params.reward_scale)
+    np.testing.assert_array_equal(out[[1, 2, 4, 5]], 0.0)  # inactive slots get nothing
+
+
+def test_ball_over_side_line_respawns_on_the_line(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    hw = 1.8
+    state = scene(env3, params, {0: (-1.0, 0.0, 0.0), 3: (1.0, 0.0, 0.0)}, (0.3, hw - 0.01), ball_vel=(0.2, 1.0))
+    state, _, _, term, _, info = step(keys(1), state, zero_actions(env3), params)
+    assert not bool(term[0]) and int(info["events"]["ball_out"][0]) == 1
+    np.testing.assert_allclose(np.asarray(state.ball_pos[0, 1]), hw - params.out_respawn_inset, atol=1e-6)
+    assert 0.3 < float(state.ball_pos[0, 0]) < 0.35
+
+
+def test_ownership_rule(env3):
+    from marladona.env.referee import ownership
+    params = env3.default_params
+    pose = np.zeros((3, 6, 3), np.float32)
+    active = np.zeros((3, 6), bool)
+    active[:, [0, 1, 3]] = True
+    pose[:, 0, :2] = (0.2, 0.0)   # blue 0 within 0.25
+    pose[:, 1, :2] = (0.24, 0.1)  # blue 1 farther than blue 0
+    pose[0, 3, :2] = (1.0, 0.0)   # red far: blue owns, owner = closest blue
+    pose[1, 3, :2] = (-0.2, 0.0)  # red also within 0.25: nobody owns
+    pose[2, 3, :2] = (-0.1, 0.0)  # red within, blue 0 within too -> nobody
+    ball = np.zeros((3, 2), np.float32)
+    own = ownership(jnp.asarray(pose), jnp.asarray(active), jnp.asarray(ball), params.ownership_radius)
+    np.testing.assert_array_equal(np.asarray(own), [0, -1, -1])
+    pose[2, 0, :2] = (0.5, 0.0)
+    pose[2, 1, :2] = (0.5, 0.5)   # only red near
+    own = ownership(jnp.asarray(pose), jnp.asarray(active), jnp.asarray(ball), params.ownership_radius)
+    assert int(own[2]) == 3
+
+
+def _kick_to(env, receiver_slot, receiver_pos, steps=60):
+    """Blue 0 kicks the ball forward toward ``receiver_slot`` standing at ``receiver_pos``."""
+    params = env.default_params
+    _, step, _ = jitted(env)
+    agents = {0: (-0.5, 0.0, 0.0), receiver_slot: (*receiver_pos, np.pi), 2: (-1.5, 1.5, 0.0),
+              5: (-2.0, -1.5, 0.0)}
+    if receiver_slot != 1:
+        agents[1] = (-1.5, -1.5, 0.0)
+    if receiver_slot != 4:
+        agents[4] = (1.5, 1.5, 0.0)
+    if receiver_slot != 3:
+        agents[3] = (2.0, -1.5, 0.0)
+    state = scene(env, params, agents, (-0.5 + 0.17, 0.0), team_size=(3, 3))
+    assert int(state.owner[0]) == 0
+    act = np.zeros((1, 6, 5), np.float32)
+    act[0, 0] = (1.0, 0.0, 0.0, 1.0, 0.0)  # drive forward and kick forward
+    events = {"pass": np.zeros(2, int), "ownership_loss": np.zeros(2, int)}
+    owners = []
+    for t in range(steps):
+        if t == 8:
+            act[0, 0] = 0.0  # stop behind the ball once it is away
+        state, _, _, term, trunc, info = step(keys(1, t), state, jnp.asarray(act), params)
+        for k in events:
+            events[k] += np.asarray(info["events"][k][0])
+        owners.append(int(state.owner[0]))
+        assert not bool(term[0] | trunc[0])
+    return events, owners, state
+
+
+def test_pass_between_teammates_is_counted(env3):
+    events, owners, state = _kick_to(env3, 1, (0.4, 0.0))
+    assert owners[-1] == 1, owners
+    np.testing.assert_array_equal(events["pass"], [1, 0])
+    np.testing.assert_array_equal(events["ownership_loss"], [0, 0])
+    np.testing.assert_array_equal(np.asarray(state.stats.passes[0]), [1, 0])
+
+
+def test_ball_lost_to_the_other_team_is_counted(env3):
+    events, owners, state = _kick_to(env3, 3, (0.4, 0.0))
+    assert owners[-1] == 3, owners
+    np.testing.assert_array_equal(events["ownership_loss"], [1, 0])
+    np.testing.assert_array_equal(events["pass"], [0, 0])
+
+
+def test_dribbled_goal_reaches_the_scoring_team_through_step(env3):
+    """End to end: a blue agent pushes the ball into red's goal; blue's summed reward holds the +goal."""
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    state = scene(env3, params, {0: (2.1, 0.0, 0.0), 3: (-1.0, 1.0, 0.0)}, (2.1 + 0.16, 0.0))
+    act = np.zeros((1, 6, 5), np.float32)
+    act[0, 0] = (1.0, 0.0, 0.0, 1.0, 0.0)
+    total = np.zeros(6)
+    for t in range(150):
+        state, _, rew, term, trunc, info = step(keys(1, t), state, jnp.asarray(act), params)
+        total += np.asarray(rew[0])
+        if bool(term[0]):
+            break
+    assert bool(term[0]), "the dribble never reached the goal"
+    np.testing.assert_array_equal(np.asarray(info["episode"].score[0]), [1, 0])
+    goal_value = params.w_score * params.reward_scale
+    assert total[0] > 0.9 * goal_value
+    assert total[3] < -0.9 * goal_value
+
+
+def test_time_limit_truncates_and_final_obs_is_pre_reset(env3):
+    params = env3.default_params
+    _, step, clean = jitted(env3)
+    max_steps = env3.max_steps(params)
+    assert max_steps == 375
+    state = scene(env3, params, {0: (-1.0, 0.0, 0.0), 3: (1.0, 0.0, 0.0)}, (0.0, 0.5))
+    state = state.replace(time=jnp.array([max_steps - 1], jnp.int32))
+    new, obs, _, term, trunc, info = step(keys(1), state, zero_actions(env3), params)
+    assert bool(trunc[0]) and not bool(term[0])
+    assert int(new.time[0]) == 0 and int(info["episode"].length[0]) == 1
+    # final_obs is the observation of the finished game: agent 0 is still near (-1, 0), not at a new spawn.
+    np.testing.assert_allclose(float(info["final_obs"].local[0, 0, 0]) * 2.7, -1.0, atol=0.02)
+    # One step earlier nothing ends and final_obs equals the critic observation.
+    state2 = state.replace(time=jnp.array([10], jnp.int32))
+    _, obs2, _, term2, trunc2, info2 = step(keys(1), state2, zero_actions(env3), params)
+    assert not bool(term2[0] | trunc2[0])
+    np.testing.assert_allclose(np.asarray(info2["final_obs"].local), np.asarray(obs2.critic.local), atol=1e-6)
+
+
+def test_collision_penalty_and_event(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    state = scene(env3, params, {0: (0.0, 0.0, 0.0), 3: (0.19, 0.0, np.pi)}, (-1.0, 1.0))
+    assert bool(state.in_collision[0, 0])
+    state = state.replace(in_collision=jnp.zeros_like(state.in_collision))
+    state, _, _, _, _, info = step(keys(1), state, zero_actions(env3), params)
+    c = np.asarray(info["reward_terms"]["collision"][0])
+    assert c[0] == pytest.approx(-params.reward_scale) and c[3] == pytest.approx(-params.reward_scale)
+    np.testing.assert_array_equal(np.asarray(info["events"]["collision"][0]), [1, 1])
+
+
+# --------------------------------------------------------------------------------------------------------
+# Physics
+# --------------------------------------------------------------------------------------------------------
+def test_velocity_commands_reach_the_speed_limits(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    agents = {0: (-1.5, 0.5, 0.0), 1: (1.5, -0.5, 0.0), 3: (1.5, 1.0, 0.0)}
+    state = scene(env3, params, agents, (0.0, 1.5), team_size=(2, 1))
+    act = np.zeros((1, 6, 5), np.float32)
+    act[0, 0, 0] = 1.0    # forward
+    act[0, 1, 0] = -1.0   # backward
+    act[0, 3, 2] = 1.0    # spin
+    for t in range(60):
+        state, *_ = step(keys(1, t), state, jnp.asarray(act), params)
+    v = np.asarray(state.vel[0])
+    assert v[0, 0] == pytest.approx(params.max_speed_forward, rel=0.02)
+    assert v[1, 0] == pytest.approx(-params.max_speed_backward, rel=0.02)
+    assert v[3, 2] == pytest.approx(params.max_yaw_rate, rel=0.01)
+
+
+def test_disc_remap_matches_eq1():
+    from marladona.env.physics import disc_remap
+    x, y = disc_remap(jnp.array([1.0, 1.0, 0.0, -1.0]), jnp.array([1.0, 0.0, 1.0, 1.0]))
+    np.testing.assert_allclose(np.asarray(x), [np.sqrt(0.5), 1.0, 0.0, -np.sqrt(0.5)], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(y), [np.sqrt(0.5), 0.0, 1.0, np.sqrt(0.5)], rtol=1e-6)
+    assert float(jnp.max(jnp.hypot(x, y))) <= 1.0 + 1e-6
+
+
+def test_kick_only_from_the_kickable_area(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    act = np.zeros((1, 6, 5), np.float32)
+    act[0, 0, 4] = 1.0  # kick to the left, full lateral speed
+    front = scene(env3, params, {0: (0.0, 0.0, 0.0), 3: (2.0, 1.0, 0.0)}, (0.17, 0.0))
+    behind = scene(env3, params, {0: (0.0, 0.0, 0.0), 3: (2.0, 1.0, 0.0)}, (-0.17, 0.0))
+    s1, *_ = step(keys(1), front, jnp.asarray(act), params)
+    s2, *_ = step(keys(1), behind, jnp.asarray(act), params)
+    assert float(s1.ball_vel[0, 1]) > 0.3
+    assert float(jnp.abs(s2.ball_vel[0]).max()) < 1e-6
+
+
+def test_ball_rolls_with_rolling_resistance(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    state = scene(env3, params, {0: (-2.0, 1.5, 0.0), 3: (2.0, 1.5, 0.0)}, (-1.0, 0.0), ball_vel=(0.8, 0.0))
+    for t in range(25):  # 2 s
+        state, *_ = step(keys(1, t), state, zero_actions(env3), params)
+    k = float(state.ball_damping[0])
+    np.testing.assert_allclose(float(state.ball_vel[0, 0]), 0.8 * np.exp(-k * 2.0), rtol=1e-3)
+
+
+@pytest.mark.parametrize("size", [3, 11])
+def test_invariants_under_random_extreme_actions(size):
+    env = make_env(size, 5 if size > 3 else 3)
+    params = env.default_params.replace(team_size_min=size, team_size_max=size, field_level_min=0,
+                                        field_level_max=0)
+    reset, step, _ = jitted(env)
+    b = 8
+    state, _ = reset(keys(b, 7), params)
+    hl, hw = 0.5 * params.field_lengths[0], 0.5 * params.field_width
+    r = params.agent_radius
+    worst_pen = 0.0
+    for t in range(150):
+        act = jnp.sign(jax.random.uniform(jax.random.key(100 + t), (b, env.num_agents, 5), minval=-1, maxval=1))
+        state, obs, rew, *_ = step(keys(b, t), state, act, params)
+        pose = np.asarray(state.pose)
+        active = np.asarray(state.active)
+        assert np.all(np.isfinite(pose)) and np.all(np.isfinite(np.asarray(rew)))
+        assert np.all(np.isfinite(np.asarray(obs.actor.local)))
+        xy = pose[..., :2][active]
+        assert np.all(np.abs(xy[:, 0]) <= hl + params.wall_margin - r + 0.01)
+        assert np.all(np.abs(xy[:, 1]) <= hw + params.wall_margin - r + 0.01)
+        ball = np.asarray(state.ball_pos)
+        assert np.all(np.abs(ball[:, 0]) <= hl + params.wall_margin) and np.all(np.abs(ball[:, 1]) <= hw + 1e-4)
+        for g in range(b):
+            p = pose[g, active[g], :2]
+            d = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p)) * 10
+            worst_pen = max(worst_pen, float(2 * r - d.min()))
+    assert worst_pen < 0.01, f"agents interpenetrated by {worst_pen:.4f} m"
+
+
+def test_head_on_collision_conserves_momentum_and_does_not_overlap(env3):
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    state = scene(env3, params, {0: (-0.3, 0.0, 0.0), 3: (0.3, 0.0, np.pi)}, (0.0, 1.5),
+                  agent_vel={0: (0.3, 0.0, 0.0), 3: (-0.3, 0.0, 0.0)})
+    for t in range(10):
+        state, *_ = step(keys(1, t), state, zero_actions(env3), params)
+        d = float(jnp.linalg.norm(state.pose[0, 0, :2] - state.pose[0, 3, :2]))
+        assert d > 2 * params.agent_radius - 0.005
+    # Symmetric head-on: equal and opposite velocities stay opposite (total momentum 0).
+    v = np.asarray(state.vel[0])
+    np.testing.assert_allclose(v[0, 0], -v[3, 0], atol=1e-5)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Frames and determinism
+# --------------------------------------------------------------------------------------------------------
+def test_red_view_of_swapped_state_equals_blue_view(env3):
+    params = env3.default_params
+    reset, step, clean = jitted(env3)
+    state, _ = reset(keys(4, 11), params)
+    for t in range(3):  # some motion so velocities and history are non-trivial
+        state, *_ = step(keys(4, t), state, jnp.full((4, 6, 5), 0.7), params)
+    o = clean(state, params)
+    s = clean(frames.swap_sides(state), params)
+    for f in ("local", "mates", "mates_mask", "opps", "opps_mask"):
+        a, b = np.asarray(getattr(o, f)), np.asarray(getattr(s, f))
+        np.testing.assert_allclose(b[:, 3:], a[:, :3], atol=1e-5, err_msg=f)
+        np.testing.assert_allclose(b[:, :3], a[:, 3:], atol=1e-5, err_msg=f)
+    # Swapping twice is the identity.
+    back = frames.swap_sides(frames.swap_sides(state))
+    np.testing.assert_allclose(np.asarray(back.pose), np.asarray(state.pose), atol=1e-6)
+
+
+def test_y_mirror_of_observation_is_observation_of_mirrored_world(env3):
+    params = env3.default_params
+    reset, step, clean = jitted(env3)
+    state, _ = reset(keys(4, 5), params)
+    for t in range(3):
+        state, *_ = step(keys(4, t), state, jnp.full((4, 6, 5), 0.6), params)
+
+    def mirror(p):
+        return jnp.stack([p[..., 0], -p[..., 1], -p[..., 2]], -1)
+
+    ms = state.replace(pose=mirror(state.pose), vel=mirror(state.vel), pose_hist=mirror(state.pose_hist),
+                       ball_pos=state.ball_pos * jnp.array([1.0, -1.0]),
+                       ball_vel=state.ball_vel * jnp.array([1.0, -1.0]))
+    a, b = frames.mirror_obs_y(clean(state, params)), clean(ms, params)
+    for f in ("local", "mates", "opps"):
+        np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), atol=1e-5, err_msg=f)
+    np.testing.assert_array_equal(np.asarray(frames.mirror_actions_y(jnp.ones(5))), [1, -1, -1, 1, -1])
+
+
+def test_same_seed_same_game_different_seed_different_game(env3):
+    params = env3.default_params
+    reset, step, _ = jitted(env3)
+
+    def play(seed):
+        state, _ = reset(keys(4, seed), params)
+        out = []
+        for t in range(20):
+            act = jax.random.uniform(jax.random.key(seed * 1000 + t), (4, 6, 5), minval=-1, maxval=1)
+            state, obs, rew, *_ = step(keys(4, seed * 1000 + t), state, act, params)
+            out.append(np.asarray(obs.actor.local))
+        return np.stack(out)
+
+    np.testing.assert_array_equal(play(1), play(1))
+    assert not np.allclose(play(1), play(2))
+
+
+def test_actor_noise_is_bounded_and_critic_is_clean(env3):
+    params = env3.default_params
+    reset, _, clean = jitted(env3)
+    state, obs = reset(keys(8, 2), params)
+    c = clean(state, params)
+    np.testing.assert_array_equal(np.asarray(obs.critic.local), np.asarray(c.local))
+    diff = np.abs(np.asarray(obs.actor.local) - np.asarray(c.local))
+    assert diff[..., :4].max() <= params.noise_pos_actor + 1e-6 and diff[..., :4].max() > 0
+    assert diff[..., 4:7].max() <= params.noise_vel_actor + 1e-6
+    np.testing.assert_array_equal(diff[..., 11:], 0.0)  # field info and counts are exact
