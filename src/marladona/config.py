@@ -53,7 +53,7 @@ class EnvConfig:
     """H: number of time steps of neighbour poses in the observation (current one included)."""
     substeps: int = 4
     """Physics substeps per control step (decimation); the control period is ``substeps * EnvParams.dt``."""
-    contact_iterations: int = 4
+    contact_iterations: int = 2
     """Velocity-solver iterations per substep for the rigid contacts."""
     auto_reset: bool = True
     """Reset finished games inside ``step`` (the pre-reset observation is kept in ``info``)."""

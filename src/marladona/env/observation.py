@@ -43,63 +43,93 @@ def _neighbour_tables(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def clean_observation(x: ObsInputs, config: EnvConfig, params: EnvParams) -> AgentObs:
-    """The noiseless observation of every agent slot."""
+    """The noiseless observation of every agent slot.
+
+    Computed batch-last (``[..., B]``) so that XLA vectorises along the batch; the neighbour choice is a
+    rank-and-select over the (few) candidate slots instead of a sort, then the result is transposed to the
+    batch-first layout of :class:`AgentObs`.
+    """
     a, m, n = config.num_agents, config.max_team_size, config.num_neighbours
-    sign = jnp.asarray(team_sign(a))                                    # [A]
-    hl, hw, ghw = x.hl[:, None], x.hw[:, None], x.ghw[:, None]           # [B, 1]
-    px, py, yaw = x.pose[..., 0], x.pose[..., 1], x.pose[..., 2]
-    s_yaw, c_yaw = jnp.sin(yaw), jnp.cos(yaw)
+    sign = jnp.asarray(team_sign(a))[:, None]                            # [A, 1]
+    hl, hw, ghw = x.hl[None], x.hw[None], x.ghw[None]                    # [1, B]
+    px, py, yaw = x.pose[..., 0].T, x.pose[..., 1].T, x.pose[..., 2].T   # [A, B]
+    vx, vy, w = x.vel[..., 0].T, x.vel[..., 1].T, x.vel[..., 2].T
+    active = x.active.T
     # --- local --------------------------------------------------------------------------------------
-    bx, by = x.ball_pos[:, 0:1], x.ball_pos[:, 1:2]
-    team = np.arange(a) // m
-    own_count = jnp.minimum(x.team_size[:, team], params.count_cap).astype(jnp.float32)
-    opp_count = jnp.minimum(x.team_size[:, 1 - team], params.count_cap).astype(jnp.float32)
     ones = jnp.ones_like(px)
-    field = [ghw / hw * ones, -ghw / hw * ones, hl / params.ref_half_length * ones,
-             hw / params.ref_half_width * ones, ones]
+    bx, by = x.ball_pos[:, 0][None], x.ball_pos[:, 1][None]
+    bvx, bvy = x.ball_vel[:, 0][None], x.ball_vel[:, 1][None]
+    team = np.arange(a) // m
+    size = x.team_size.T.astype(jnp.float32)                            # [2, B]
+    cap = params.count_cap
+    own_count = jnp.minimum(size[team], cap)
+    opp_count = jnp.minimum(size[1 - team], cap)
     local = jnp.stack([
-        sign * px / hl, sign * py / hw, sign * s_yaw, sign * c_yaw,
-        sign * x.vel[..., 0], sign * x.vel[..., 1], x.vel[..., 2],
-        sign * bx / hl * ones, sign * by / hw * ones,
-        sign * x.ball_vel[:, 0:1] * ones, sign * x.ball_vel[:, 1:2] * ones,
-        *field, own_count, opp_count,
-    ], axis=-1)
-    assert local.shape[-1] == LOCAL_OBS_DIM
-    local = jnp.where(x.active[..., None], local, 0.0)
+        sign * px / hl, sign * py / hw, sign * jnp.sin(yaw), sign * jnp.cos(yaw),
+        sign * vx, sign * vy, w,
+        sign * bx / hl * ones, sign * by / hw * ones, sign * bvx * ones, sign * bvy * ones,
+        ghw / hw * ones, -ghw / hw * ones, hl / params.ref_half_length * ones, hw / params.ref_half_width * ones,
+        ones, own_count, opp_count,
+    ])                                                                   # [18, A, B]
+    assert local.shape[0] == LOCAL_OBS_DIM
+    local = jnp.where(active[None], local, 0.0)
     # --- neighbours ---------------------------------------------------------------------------------
     hist = jnp.concatenate([x.pose[:, None], x.pose_hist], axis=1)       # [B, H, A, 3]
-    feat = jnp.stack([hist[..., 0] / hl[:, None], hist[..., 1] / hw[:, None],
-                      jnp.sin(hist[..., 2]), jnp.cos(hist[..., 2])], axis=-1)   # [B, H, A, 4] blue frame
-    feat = jnp.moveaxis(feat, 1, 2).reshape(feat.shape[0], a, -1)        # [B, A, 4H]
-    d = jnp.linalg.norm(x.pose[:, :, None, :2] - x.pose[:, None, :, :2], axis=-1)   # [B, A, A]
+    hx, hy, hth = (jnp.moveaxis(hist[..., c], 0, -1) for c in range(3))  # [H, A, B]
+    feat = jnp.stack([hx / hl, hy / hw, jnp.sin(hth), jnp.cos(hth)], 1)  # [H, 4, A, B] (blue frame)
+    feat = feat.reshape(-1, a, feat.shape[-1])                           # [4H, A, B]
     mates_tab, opps_tab = _neighbour_tables(config)
-    rows = np.arange(a)[:, None]
-    k = min(n, m)
 
     def select(table: np.ndarray, exclude_self: bool):
-        dist = d[:, rows, table]                                          # [B, A, M]
-        ok = x.active[:, table] & x.active[:, :, None]
+        ddx = px[table] - px[:, None]                                    # [A, M, B]
+        ddy = py[table] - py[:, None]
+        d2 = ddx * ddx + ddy * ddy
+        ok = active[table] & active[:, None]
         if exclude_self:
-            ok = ok & jnp.asarray(table != rows)[None]
-        neg = jnp.where(ok, -dist, -jnp.inf)
-        top, order = jax.lax.top_k(neg, k)                               # [B, A, k]
-        present = jnp.isfinite(top)
-        slots = jnp.asarray(table)[rows, order]                          # [B, A, k] global slots
-        nb = jax.vmap(lambda f, g: f[g])(feat, slots)                    # [B, A, k, 4H]
-        nb = nb * sign[None, :, None, None]
-        nb = jnp.where(present[..., None], nb, 0.0)
-        if k < n:
-            nb = jnp.pad(nb, ((0, 0), (0, 0), (0, n - k), (0, 0)))
-            present = jnp.pad(present, ((0, 0), (0, 0), (0, n - k)))
-        return nb, present
+            ok = ok & jnp.asarray(table != np.arange(a)[:, None])[..., None]
+        d2 = jnp.where(ok, d2, jnp.inf)
+        # rank of candidate c among the valid candidates (ties broken by slot order)
+        before = (d2[:, :, None] < d2[:, None, :]) | (
+            (d2[:, :, None] == d2[:, None, :]) & jnp.asarray(np.tri(m, m, -1, bool).T)[None, :, :, None])
+        rank = jnp.sum(before & ok[:, :, None], axis=1)                  # [A, M(c), B]
+        pick = ok[:, None] & (rank[:, None] == jnp.arange(n)[None, :, None, None])  # [A, N, M, B]
+        present = jnp.any(pick, axis=2)                                  # [A, N, B]
+        cand = feat[:, table]                                            # [F, A, M, B]
+        nb = jnp.sum(jnp.where(pick[None], cand[:, :, None], 0.0), axis=3)  # [F, A, N, B]
+        nb = nb * sign[None, :, None]
+        return jnp.transpose(nb, (3, 1, 2, 0)), jnp.transpose(present, (2, 0, 1))
 
     mates, mates_mask = select(mates_tab, True)
     opps, opps_mask = select(opps_tab, False)
-    return AgentObs(local=local, mates=mates, mates_mask=mates_mask, opps=opps, opps_mask=opps_mask)
+    return AgentObs(local=jnp.transpose(local, (2, 1, 0)), mates=mates, mates_mask=mates_mask, opps=opps,
+                    opps_mask=opps_mask)
 
 
 _POS, _VEL = 0, 1
 _LOCAL_NOISE_KIND = np.array([_POS] * 4 + [_VEL] * 3 + [_POS] * 2 + [_VEL] * 2 + [-1] * 7)
+
+
+def _fmix32(h: jax.Array) -> jax.Array:
+    """MurmurHash3's 32-bit finaliser (a bijective avalanche mix)."""
+    h = h ^ (h >> 16)
+    h = h * jnp.uint32(0x85EBCA6B)
+    h = h ^ (h >> 13)
+    h = h * jnp.uint32(0xC2B2AE35)
+    return h ^ (h >> 16)
+
+
+def uniform_pm1(keys: jax.Array, shape: tuple[int, ...]) -> jax.Array:
+    """``[B, *shape]`` uniform noise in [-1, 1): one threefry draw per game seeds a counter-based hash.
+
+    Observation noise needs millions of numbers per step; the per-game key keeps games independent and
+    reproducible while the hash keeps the cost at a few integer operations per number."""
+    seed = jax.vmap(lambda k: jax.random.bits(k, (2,), jnp.uint32))(keys)          # [B, 2]
+    count = int(np.prod(shape))
+    ctr = jnp.arange(count, dtype=jnp.uint32)[None]
+    h = _fmix32(ctr * jnp.uint32(0x9E3779B9) + seed[:, :1])
+    h = _fmix32(h ^ seed[:, 1:])
+    u = (h >> 8).astype(jnp.float32) * (2.0 / (1 << 24)) - 1.0
+    return u.reshape((keys.shape[0],) + tuple(shape))
 
 
 def add_noise(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp) -> AgentObs:
@@ -107,14 +137,12 @@ def add_noise(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp
     and counts are exact. Absent neighbours and inactive slots (``active [B, A]`` False) stay exactly zero.
     ``key``: one key per game ``[B]``."""
     amp = jnp.where(_LOCAL_NOISE_KIND == _POS, pos_amp, jnp.where(_LOCAL_NOISE_KIND == _VEL, vel_amp, 0.0))
-
-    def draw(k):
-        k1, k2, k3 = jax.random.split(k, 3)
-        return (jax.random.uniform(k1, obs.local.shape[1:], minval=-1.0, maxval=1.0),
-                jax.random.uniform(k2, obs.mates.shape[1:], minval=-1.0, maxval=1.0),
-                jax.random.uniform(k3, obs.opps.shape[1:], minval=-1.0, maxval=1.0))
-
-    u_local, u_mates, u_opps = jax.vmap(draw)(key)
+    n_local = int(np.prod(obs.local.shape[1:]))
+    n_nb = int(np.prod(obs.mates.shape[1:]))
+    u = uniform_pm1(key, (n_local + 2 * n_nb,))
+    u_local = u[:, :n_local].reshape(obs.local.shape)
+    u_mates = u[:, n_local:n_local + n_nb].reshape(obs.mates.shape)
+    u_opps = u[:, n_local + n_nb:].reshape(obs.opps.shape)
     local = obs.local + jnp.where(active[..., None], u_local * amp, 0.0)
     mates = obs.mates + jnp.where(obs.mates_mask[..., None], u_mates * pos_amp, 0.0)
     opps = obs.opps + jnp.where(obs.opps_mask[..., None], u_opps * pos_amp, 0.0)

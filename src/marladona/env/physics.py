@@ -23,6 +23,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from marladona.env.params import EnvParams
 
@@ -108,93 +109,98 @@ def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Arra
     return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
 
 
+def _pair_tables(n_bodies: int):
+    """Static pair list ``(i, j)``, i < j, and the signed incidence matrix ``[N, P]`` (+1 on j, -1 on i)."""
+    i, j = np.triu_indices(n_bodies, 1)
+    inc = np.zeros((n_bodies, len(i)), np.float32)
+    inc[j, np.arange(len(i))] = 1.0
+    inc[i, np.arange(len(i))] = -1.0
+    return i, j, inc
+
+
 def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvParams,
                     iterations: int) -> Bodies:
-    """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities."""
-    dt = params.dt
+    """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities.
+
+    Disc-disc contacts are enumerated once per unordered pair (``[P, B]``); every disc also meets its nearest
+    side wall, its nearest end wall and its nearest goal post (``[3, N, B]``): the others cannot be touched."""
     num_a, batch = b.x.shape
     n_bodies = num_a + 1
-    f32 = b.x.dtype
     # Stack agents and ball: [N, B].
     px = jnp.concatenate([b.x, b.bx[None]], 0)
     py = jnp.concatenate([b.y, b.by[None]], 0)
     vx = jnp.concatenate([b.vx, b.bvx[None]], 0)
     vy = jnp.concatenate([b.vy, b.bvy[None]], 0)
-    w = jnp.concatenate([b.w, jnp.zeros((1, batch), f32)], 0)
+    w = jnp.concatenate([b.w, jnp.zeros((1, batch), b.w.dtype)], 0)
     act = jnp.concatenate([active, jnp.ones((1, batch), bool)], 0)
-    is_ball = jnp.arange(n_bodies) == num_a                                  # [N]
-    radius = jnp.where(is_ball, params.ball_radius, params.agent_radius)[:, None]          # [N, 1]
-    inv_m = jnp.where(act, jnp.where(is_ball[:, None], 1.0 / params.ball_mass, 1.0 / params.agent_mass), 0.0)
-    inv_i = jnp.where(act & ~is_ball[:, None], 1.0 / params.agent_inertia, 0.0)              # ball: no spin
+    is_ball = np.arange(n_bodies) == num_a                                             # [N] static
+    radius = jnp.where(jnp.asarray(is_ball), params.ball_radius, params.agent_radius)[:, None]  # [N, 1]
+    # Inverse masses and inertias are constants per body type: inactive bodies have no contacts at all.
+    inv_m = jnp.where(jnp.asarray(is_ball), 1.0 / params.ball_mass, 1.0 / params.agent_mass)[:, None]
+    inv_i = jnp.where(jnp.asarray(is_ball), 0.0, 1.0 / params.agent_inertia)[:, None]     # ball: no spin
 
-    # ---- disc-disc contacts [N(i), N(j), B]; n points from i to j ------------------------------------
-    dx = px[None, :] - px[:, None]
-    dy = py[None, :] - py[:, None]
+    # ---- disc-disc contacts [P, B]; n points from i to j ---------------------------------------------
+    pi, pj, inc_np = _pair_tables(n_bodies)
+    inc = jnp.asarray(inc_np)
+    inc_abs = jnp.asarray(np.abs(inc_np))
+    dx = px[pj] - px[pi]
+    dy = py[pj] - py[pi]
     dist = jnp.sqrt(dx * dx + dy * dy + 1e-12)
     nx, ny = dx / dist, dy / dist
-    ri, rj = radius[:, None], radius[None, :]
+    ri, rj = radius[pi], radius[pj]
     sep = dist - (ri + rj)
-    off_diag = ~jnp.eye(n_bodies, dtype=bool)[..., None]
-    pair = act[:, None] & act[None, :] & off_diag & (sep < SPECULATIVE_MARGIN)
-    ball_pair = is_ball[:, None, None] | is_ball[None, :, None]
+    pair = act[pi] & act[pj] & (sep < SPECULATIVE_MARGIN)
+    ball_pair = jnp.asarray(is_ball[pi] | is_ball[pj])[:, None]
     rest = jnp.where(ball_pair, params.restitution_agent_ball, params.restitution_agent_agent)
     mu = jnp.where(ball_pair, params.friction_ball, params.friction_agent_agent)
-    vn0 = (vx[None, :] - vx[:, None]) * nx + (vy[None, :] - vy[:, None]) * ny
+    vn0 = (vx[pj] - vx[pi]) * nx + (vy[pj] - vy[pi]) * ny
     target = _normal_target(sep, vn0, rest, params)
-    k_n = inv_m[:, None] + inv_m[None, :]
-    k_t = k_n + ri * ri * inv_i[:, None] + rj * rj * inv_i[None, :]
-    k_n = jnp.where(pair, k_n, 1.0)
-    k_t = jnp.where(pair, k_t, 1.0)
+    inv_kn = 1.0 / (inv_m[pi] + inv_m[pj])                                              # [P, 1]
+    inv_kt = 1.0 / (inv_m[pi] + inv_m[pj] + ri * ri * inv_i[pi] + rj * rj * inv_i[pj])
 
-    # ---- static contacts [S, N, B]: 4 walls then 4 posts; n points from the obstacle into the body ------
-    wall_x = geo.hl + params.wall_margin
-    wall_y = geo.hw + params.wall_margin
-    ones = jnp.ones_like(px)
-    zeros = jnp.zeros_like(px)
-    w_nx = jnp.stack([-ones, ones, zeros, zeros])
-    w_ny = jnp.stack([zeros, zeros, -ones, ones])
-    w_sep = jnp.stack([wall_x - px, px + wall_x, wall_y - py, py + wall_y]) - radius[None]
-    post_x = jnp.stack([geo.hl, geo.hl, -geo.hl, -geo.hl])[:, None]       # [4, 1, B]
-    post_y = jnp.stack([geo.ghw, -geo.ghw, geo.ghw, -geo.ghw])[:, None]
-    pdx = px[None] - post_x
-    pdy = py[None] - post_y
+    # ---- static contacts [3, N, B]: nearest end wall, side wall, goal post; n from obstacle into body ----
+    sx = jnp.where(px >= 0, 1.0, -1.0)
+    sy = jnp.where(py >= 0, 1.0, -1.0)
+    wall_x = (geo.hl + params.wall_margin)[None]
+    wall_y = (geo.hw + params.wall_margin)[None]
+    pdx = px - sx * geo.hl[None]
+    pdy = py - sy * geo.ghw[None]
     pdist = jnp.sqrt(pdx * pdx + pdy * pdy + 1e-12)
-    s_nx = jnp.concatenate([w_nx, pdx / pdist])
-    s_ny = jnp.concatenate([w_ny, pdy / pdist])
-    s_sep = jnp.concatenate([w_sep, pdist - radius[None] - params.post_radius])
+    zeros = jnp.zeros_like(px)
+    s_nx = jnp.stack([-sx, zeros, pdx / pdist])
+    s_ny = jnp.stack([zeros, -sy, pdy / pdist])
+    s_sep = jnp.stack([wall_x - sx * px - radius, wall_y - sy * py - radius, pdist - radius - params.post_radius])
     s_act = act[None] & (s_sep < SPECULATIVE_MARGIN)
-    s_mu = jnp.where(is_ball, params.friction_ball, params.friction_static)[None, :, None]
+    s_mu = jnp.where(jnp.asarray(is_ball), params.friction_ball, params.friction_static)[None, :, None]
     s_vn0 = vx[None] * s_nx + vy[None] * s_ny
     s_target = _normal_target(s_sep, s_vn0, params.restitution_static, params)
-    s_kn = jnp.where(s_act, inv_m[None], 1.0)
-    s_kt = jnp.where(s_act, inv_m[None] + radius[None] ** 2 * inv_i[None], 1.0)
+    s_inv_kn = (1.0 / inv_m)[None]                                                        # [1, N, 1]
+    s_inv_kt = (1.0 / (inv_m + radius * radius * inv_i))[None]
 
     def body(_, carry):
         vx, vy, w, lam, mu_acc, s_lam, s_mu_acc = carry
         # disc-disc
-        rvx = vx[None, :] - vx[:, None]
-        rvy = vy[None, :] - vy[:, None]
+        rvx = vx[pj] - vx[pi]
+        rvy = vy[pj] - vy[pi]
         vn = rvx * nx + rvy * ny
-        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) / k_n, 0.0), 0.0)
+        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) * inv_kn, 0.0), 0.0)
         d_lam = lam_new - lam
         # tangent t = (-ny, nx); relative tangential velocity at the contact point (agents spin)
-        vt = -rvx * ny + rvy * nx - w[:, None] * ri - w[None, :] * rj
+        vt = -rvx * ny + rvy * nx - w[pi] * ri - w[pj] * rj
         lim = mu * lam_new
-        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt / k_t, -lim, lim), 0.0)
+        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt * inv_kt, -lim, lim), 0.0)
         d_mu = mu_new - mu_acc
-        # impulse on j from pair (i, j): d_lam * n + d_mu * t; sum over i
-        pjx = d_lam * nx - d_mu * ny
-        pjy = d_lam * ny + d_mu * nx
-        dvx = jnp.sum(pjx, axis=0)
-        dvy = jnp.sum(pjy, axis=0)
-        dw = -jnp.sum(d_mu, axis=0) * radius
+        # impulse on j (and minus it on i): d_lam * n + d_mu * t; both bodies spin by -r * d_mu
+        dvx = inc @ (d_lam * nx - d_mu * ny)
+        dvy = inc @ (d_lam * ny + d_mu * nx)
+        dw = -(inc_abs @ d_mu) * radius
         # static
         s_vn = vx[None] * s_nx + vy[None] * s_ny
-        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) / s_kn, 0.0), 0.0)
+        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) * s_inv_kn, 0.0), 0.0)
         s_dlam = s_lam_new - s_lam
         s_vt = -vx[None] * s_ny + vy[None] * s_nx - w[None] * radius[None]
         s_lim = s_mu * s_lam_new
-        s_mu_new = jnp.where(s_act, jnp.clip(s_mu_acc - s_vt / s_kt, -s_lim, s_lim), 0.0)
+        s_mu_new = jnp.where(s_act, jnp.clip(s_mu_acc - s_vt * s_inv_kt, -s_lim, s_lim), 0.0)
         s_dmu = s_mu_new - s_mu_acc
         dvx = dvx + jnp.sum(s_dlam * s_nx - s_dmu * s_ny, axis=0)
         dvy = dvy + jnp.sum(s_dlam * s_ny + s_dmu * s_nx, axis=0)
@@ -207,7 +213,8 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     zero_pair = jnp.zeros_like(dx)
     zero_static = jnp.zeros_like(s_sep)
     vx, vy, w, *_ = jax.lax.fori_loop(0, iterations, body,
-                                      (vx, vy, w, zero_pair, zero_pair, zero_static, zero_static))
+                                      (vx, vy, w, zero_pair, zero_pair, zero_static, zero_static),
+                                      unroll=True)
     return b._replace(vx=vx[:num_a], vy=vy[:num_a], w=w[:num_a], bvx=vx[num_a], bvy=vy[num_a])
 
 

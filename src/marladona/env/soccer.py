@@ -101,19 +101,20 @@ class SoccerEnv:
     def _reset_state(self, keys, params: EnvParams, field_level, ball_level, team_size) -> GameState:
         cfg = self.config
         batch = keys.shape[0]
-        ks = jax.vmap(lambda k: jax.random.split(k, 5))(keys)
+        a = cfg.num_agents
+        u = spawn.uniforms(keys, 3 * a + 6)                      # one draw per game: everything a reset needs
         if team_size is None:
-            team_size = spawn.draw_team_size(ks[:, 0], params)
+            team_size = jnp.stack([spawn.uniform_int(u[-1], params.team_size_min, params.team_size_max),
+                                   spawn.uniform_int(u[-2], params.team_size_min, params.team_size_max)], -1)
         if field_level is None:
-            field_level = spawn.draw_level(ks[:, 1], params.field_level_min, params.field_level_max)
+            field_level = spawn.uniform_int(u[-3], params.field_level_min, params.field_level_max)
         if ball_level is None:
-            ball_level = spawn.draw_level(ks[:, 2], params.ball_level_min, params.ball_level_max)
+            ball_level = spawn.uniform_int(u[-4], params.ball_level_min, params.ball_level_max)
         team_size = jnp.asarray(team_size, jnp.int32)
         field_level = jnp.asarray(field_level, jnp.int32)
         ball_level = jnp.asarray(ball_level, jnp.int32)
-        pose, ball_pos = spawn.spawn(ks[:, 3], cfg, params, team_size, field_level, ball_level)
-        damping = jax.vmap(lambda k: jax.random.uniform(k, (), minval=params.ball_damping_min,
-                                                        maxval=params.ball_damping_max))(ks[:, 4])
+        pose, ball_pos = spawn.spawn(u[: 3 * a + 2], cfg, params, team_size, field_level, ball_level)
+        damping = params.ball_damping_min + u[3 * a + 2] * (params.ball_damping_max - params.ball_damping_min)
         return self._assemble(pose, jnp.zeros_like(pose), ball_pos, jnp.zeros((batch, 2), jnp.float32),
                               team_size, field_level, ball_level, damping, jnp.zeros((batch,), jnp.int32), params)
 

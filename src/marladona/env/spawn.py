@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from marladona.config import EnvConfig
 from marladona.env.frames import team_sign
@@ -38,59 +39,65 @@ def active_mask(team_size: jax.Array, max_team_size: int) -> jax.Array:
     return jnp.concatenate([blue, red], axis=1)
 
 
-def separate(points: jax.Array, radii: jax.Array, active: jax.Array) -> jax.Array:
-    """Push overlapping discs ``points [B, N, 2]`` (radii ``[N]``) apart by relaxation; used at spawn only."""
-    def body(_, p):
-        d = p[:, None, :, :] - p[:, :, None, :]                     # [B, i, j, 2]: from i to j
-        dist = jnp.sqrt(jnp.sum(d * d, -1) + 1e-12)
-        need = radii[:, None] + radii[None, :] + 0.01
-        overlap = jnp.maximum(need - dist, 0.0)
-        valid = active[:, :, None] & active[:, None, :] & ~jnp.eye(p.shape[1], dtype=bool)
-        overlap = jnp.where(valid, overlap, 0.0)
-        push = jnp.sum((overlap / dist)[..., None] * d, axis=1)     # on j, away from every i
-        return p + 0.5 * push
-    return jax.lax.fori_loop(0, SPAWN_SEPARATION_ITERATIONS, body, points)
+def separate(x: jax.Array, y: jax.Array, radii: jax.Array, active: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Push overlapping discs apart by relaxation (spawn placement only, before the game starts).
+
+    ``x, y, active``: ``[N, B]`` (batch-last); ``radii``: ``[N]``."""
+    n = x.shape[0]
+    i, j = np.triu_indices(n, 1)
+    inc = np.zeros((n, len(i)), np.float32)
+    inc[j, np.arange(len(i))] = 1.0
+    inc[i, np.arange(len(i))] = -1.0
+    need = (radii[i] + radii[j] + 0.01)[:, None]
+    valid = active[i] & active[j]
+    inc = jnp.asarray(inc)
+
+    def body(_, xy):
+        x, y = xy
+        dx, dy = x[j] - x[i], y[j] - y[i]
+        dist = jnp.sqrt(dx * dx + dy * dy + 1e-12)
+        push = jnp.where(valid, 0.5 * jnp.maximum(need - dist, 0.0) / dist, 0.0)
+        return x + inc @ (push * dx), y + inc @ (push * dy)
+
+    return jax.lax.fori_loop(0, SPAWN_SEPARATION_ITERATIONS, body, (x, y))
 
 
-def spawn(keys: jax.Array, config: EnvConfig, params: EnvParams, team_size: jax.Array,
+def uniforms(keys: jax.Array, count: int) -> jax.Array:
+    """``[count, B]`` uniform numbers in [0, 1), one threefry draw of ``count`` numbers per game."""
+    return jax.vmap(lambda k: jax.random.uniform(k, (count,)))(keys).T
+
+
+def spawn(u: jax.Array, config: EnvConfig, params: EnvParams, team_size: jax.Array,
           field_level: jax.Array, ball_level: jax.Array):
-    """Draw agent poses ``[B, A, 3]`` and the ball position ``[B, 2]`` (world frame) for the given sizes/levels."""
+    """Agent poses ``[B, A, 3]`` and the ball position ``[B, 2]`` (world frame) for the given sizes and levels,
+    from uniform numbers ``u [3A + 2, B]``."""
     m = config.max_team_size
     a = config.num_agents
-    hl, hw, _ = field_geometry(params, field_level)
-    k = jax.vmap(lambda key: jax.random.split(key, 3))(keys)
-    u_agents = jax.vmap(lambda key: jax.random.uniform(key, (a, 2)))(k[:, 0])
-    yaw = jax.vmap(lambda key: jax.random.uniform(key, (a,), minval=-jnp.pi, maxval=jnp.pi))(k[:, 1])
-    u_ball = jax.vmap(lambda key: jax.random.uniform(key, (2,)))(k[:, 2])
+    hl, hw, _ = field_geometry(params, field_level)                   # [B]
     boxes = jnp.concatenate([jnp.asarray(params.spawn_blue, jnp.float32)[:m],
-                             jnp.asarray(params.spawn_red, jnp.float32)[:m]], 0)          # [A, 4]
-    xn = boxes[:, 0] + u_agents[..., 0] * (boxes[:, 1] - boxes[:, 0])
-    yn = boxes[:, 2] + u_agents[..., 1] * (boxes[:, 3] - boxes[:, 2])
-    sign = jnp.asarray(team_sign(a))
-    x = xn * hl[:, None] * sign
-    y = yn * hw[:, None] * sign
-    bbox = jnp.asarray(params.ball_spawn, jnp.float32)[ball_level]                          # [B, 4]
-    bx = (bbox[:, 0] + u_ball[:, 0] * (bbox[:, 1] - bbox[:, 0])) * hl
-    by = (bbox[:, 2] + u_ball[:, 1] * (bbox[:, 3] - bbox[:, 2])) * hw
-    active = active_mask(team_size, m)
-    pts = jnp.concatenate([jnp.stack([x, y], -1), jnp.stack([bx, by], -1)[:, None]], 1)
-    radii = jnp.concatenate([jnp.full((a,), params.agent_radius), jnp.full((1,), params.ball_radius)])
-    pts = separate(pts, radii, jnp.concatenate([active, jnp.ones_like(active[:, :1])], 1))
+                             jnp.asarray(params.spawn_red, jnp.float32)[:m]], 0)[..., None]   # [A, 4, 1]
+    ux, uy, uyaw = u[:a], u[a:2 * a], u[2 * a:3 * a]
+    sign = jnp.asarray(team_sign(a))[:, None]
+    x = (boxes[:, 0] + ux * (boxes[:, 1] - boxes[:, 0])) * hl[None] * sign
+    y = (boxes[:, 2] + uy * (boxes[:, 3] - boxes[:, 2])) * hw[None] * sign
+    yaw = (2.0 * uyaw - 1.0) * jnp.pi
+    bbox = jnp.asarray(params.ball_spawn, jnp.float32)[ball_level].T                           # [4, B]
+    bx = (bbox[0] + u[3 * a] * (bbox[1] - bbox[0])) * hl
+    by = (bbox[2] + u[3 * a + 1] * (bbox[3] - bbox[2])) * hw
+    active = active_mask(team_size, m).T                                                       # [A, B]
+    radii = jnp.where(jnp.arange(a + 1) == a, params.ball_radius, params.agent_radius)
+    px, py = separate(jnp.concatenate([x, bx[None]]), jnp.concatenate([y, by[None]]), radii,
+                      jnp.concatenate([active, jnp.ones_like(active[:1])]))
     # Keep everything inside the lines after the separation.
-    lim_x = (hl - params.agent_radius)[:, None]
-    lim_y = (hw - params.agent_radius)[:, None]
-    pts = jnp.stack([jnp.clip(pts[..., 0], -lim_x, lim_x), jnp.clip(pts[..., 1], -lim_y, lim_y)], -1)
-    pose = jnp.concatenate([pts[:, :a], yaw[..., None]], -1)
-    pose = jnp.where(active[..., None], pose, parking_pose(config, hw, params))
-    return pose, pts[:, a]
+    lim_x = hl - params.agent_radius
+    lim_y = hw - params.agent_radius
+    px = jnp.clip(px, -lim_x, lim_x)
+    py = jnp.clip(py, -lim_y, lim_y)
+    pose = jnp.stack([px[:a], py[:a], yaw], -1).transpose(1, 0, 2)                            # [B, A, 3]
+    pose = jnp.where(active.T[..., None], pose, parking_pose(config, hw, params))
+    return pose, jnp.stack([px[a], py[a]], -1)
 
 
-def draw_team_size(keys: jax.Array, params: EnvParams) -> jax.Array:
-    """``[B, 2]`` active players per team, uniform in ``[team_size_min, team_size_max]``, independently."""
-    return jax.vmap(lambda key: jax.random.randint(key, (2,), params.team_size_min,
-                                                   params.team_size_max + 1))(keys).astype(jnp.int32)
-
-
-def draw_level(keys: jax.Array, lo, hi) -> jax.Array:
-    """``[B]`` int32 uniform in ``[lo, hi]``."""
-    return jax.vmap(lambda key: jax.random.randint(key, (), lo, hi + 1))(keys).astype(jnp.int32)
+def uniform_int(u: jax.Array, lo, hi) -> jax.Array:
+    """Integers uniform in ``[lo, hi]`` from uniform numbers ``u`` in [0, 1)."""
+    return jnp.clip(lo + jnp.floor(u * (hi - lo + 1)), lo, hi).astype(jnp.int32)
