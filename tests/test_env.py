@@ -14,12 +14,12 @@ from marladona.env import frames
 from marladona.env.state import LOCAL_OBS_FIELDS
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def make_env(max_team_size: int = 3, num_neighbours: int = 3) -> marladona.SoccerEnv:
     return marladona.SoccerEnv(marladona.EnvConfig(max_team_size=max_team_size, num_neighbours=num_neighbours))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def jitted(env: marladona.SoccerEnv):
     return jax.jit(env.reset), jax.jit(env.step), jax.jit(env._clean_obs)
 
@@ -486,3 +486,17 @@ def test_actor_noise_is_bounded_and_critic_is_clean(env3):
     assert diff[..., :4].max() <= params.noise_pos_actor + 1e-6 and diff[..., :4].max() > 0
     assert diff[..., 4:7].max() <= params.noise_vel_actor + 1e-6
     np.testing.assert_array_equal(diff[..., 11:], 0.0)  # field info and counts are exact
+
+
+def test_chunked_step_equals_unchunked_step():
+    plain = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0))
+    chunked = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=4))
+    params = plain.default_params
+    state, _ = plain.reset(keys(16, 9), params)
+    act = jax.random.uniform(jax.random.key(3), (16, 4, 5), minval=-1, maxval=1)
+    for t in range(3):
+        out_a = jax.jit(plain.step)(keys(16, t), state, act, params)
+        out_b = jax.jit(chunked.step)(keys(16, t), state, act, params)
+        for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)
+        state = out_a[0]

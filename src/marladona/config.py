@@ -55,6 +55,9 @@ class EnvConfig:
     """Physics substeps per control step (decimation); the control period is ``substeps * EnvParams.dt``."""
     contact_iterations: int = 2
     """Velocity-solver iterations per substep for the rigid contacts."""
+    batch_chunk: int = 512
+    """``step`` processes batches larger than this in chunks of this many games (when it divides the batch), which
+    keeps the working set in the CPU cache; 0 disables chunking. Results do not depend on it."""
     auto_reset: bool = True
     """Reset finished games inside ``step`` (the pre-reset observation is kept in ``info``)."""
 
@@ -64,6 +67,7 @@ class EnvConfig:
         check_int("EnvConfig.history", self.history, 1, 16)
         check_int("EnvConfig.substeps", self.substeps, 1, 64)
         check_int("EnvConfig.contact_iterations", self.contact_iterations, 1, 64)
+        check_int("EnvConfig.batch_chunk", self.batch_chunk, 0, 1 << 24)
 
     @property
     def num_agents(self) -> int:

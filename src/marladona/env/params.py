@@ -131,6 +131,8 @@ class EnvParams:
     """Coulomb friction coefficient of contacts involving the ball."""
     friction_static: float = 1.0
     """Coulomb friction coefficient of agent contacts with walls and posts."""
+    restitution_threshold: float = 0.02
+    """Contacts approached slower than this (m/s) do not bounce (keeps resting contacts quiet)."""
     contact_erp: float = 0.2
     """Fraction of the penetration removed per substep by the velocity bias (Baumgarte)."""
     contact_slop: float = 0.002
@@ -210,7 +212,7 @@ class EnvParams:
         if len(self.goal_widths) != len(self.field_lengths):
             raise ValueError(f"EnvParams.goal_widths has {len(self.goal_widths)} levels but field_lengths has "
                              f"{len(self.field_lengths)}; they must match")
-        for i, (fl, gw) in enumerate(zip(self.field_lengths, self.goal_widths)):
+        for i, (fl, gw) in enumerate(zip(self.field_lengths, self.goal_widths, strict=True)):
             check_range(f"EnvParams.field_lengths[{i}]", fl, 0.5, 100.0)
             check_range(f"EnvParams.goal_widths[{i}]", gw, 2 * self.ball_radius, self.field_width)
         check_range("EnvParams.field_width", self.field_width, 0.5, 100.0)
@@ -224,7 +226,7 @@ class EnvParams:
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None, lo_open=True)
         for name in ("force_gain", "torque_gain", "kick_gain", "kick_speed_forward", "kick_speed_lateral",
                      "noise_pos_actor", "noise_vel_actor", "noise_pos_critic", "noise_vel_critic",
-                     "friction_agent_agent", "friction_ball", "friction_static", "contact_slop",
+                     "friction_agent_agent", "friction_ball", "friction_static", "contact_slop", "restitution_threshold",
                      "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
         for name in ("restitution_agent_agent", "restitution_agent_ball", "restitution_static", "contact_erp"):

@@ -219,14 +219,21 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
 
 
 def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParams) -> jax.Array:
-    """Lowest admissible separating velocity of a contact: close at most the gap this substep; push out
-    penetration beyond the slop at ``contact_erp`` per substep; bounce with the restitution when touching."""
+    """Lowest admissible separating velocity of a contact (``sep`` = gap, negative when penetrating; ``vn0`` =
+    separating velocity before the solve).
+
+    Without a bounce: close at most the gap this substep, and push residual penetration beyond the slop out at
+    ``contact_erp`` per substep. With restitution ``e > 0``, a contact approached faster than
+    ``restitution_threshold`` that would close within this substep leaves at ``-e * vn0`` (the approach speed
+    before any clamping), so the bounce does not depend on where in the substep the impact falls; the body then
+    turns up to one substep's travel before touching."""
     dt = params.dt
     gap_target = -sep / dt
     push_target = params.contact_erp * jnp.maximum(-sep - params.contact_slop, 0.0) / dt
     target = jnp.where(sep >= 0, gap_target, push_target)
-    touching = sep < params.contact_slop
-    return jnp.where(touching & (vn0 < 0), jnp.maximum(target, -restitution * vn0), target)
+    closing = (sep + vn0 * dt < params.contact_slop) & (vn0 < -params.restitution_threshold)
+    bounce = closing & (restitution > 0)
+    return jnp.where(bounce, jnp.maximum(target, -restitution * vn0), target)
 
 
 def substep(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array, geo: Geometry,

@@ -204,6 +204,20 @@ class SoccerEnv:
                              f"{tuple(actions.shape)}")
         if external is None:
             external = ExternalControl.none(batch, a)
+        chunk = self.config.batch_chunk
+        if chunk and batch > chunk and batch % chunk == 0:
+            # Games are independent: run them in cache-sized chunks (same result, better memory locality).
+            def split(x):
+                return x.reshape((batch // chunk, chunk) + x.shape[1:])
+
+            out = jax.lax.map(lambda args: self._step(*args, params),
+                              jax.tree.map(split, (keys, state, actions, external)))
+            return jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]), out)
+        return self._step(keys, state, actions, external, params)
+
+    def _step(self, keys, state: GameState, actions, external: ExternalControl, params: EnvParams):
+        cfg = self.config
+        batch, a = state.batch_size, self.num_agents
         k_obs, k_reset = _split2(keys)
         hl, hw, ghw = spawn.field_geometry(params, state.field_level)
 
