@@ -105,15 +105,16 @@ def test_mixed_team_sizes_in_one_batch():
     assert not np.any(np.asarray(rew)[~np.asarray(state.active)])
 
 
-def test_vmap_over_params_and_batches(env3):
+def test_vmap_over_params_and_batches():
+    env3 = make_env(1)
     params = env3.default_params
     outer = 2
     many = jax.tree.map(lambda x: jnp.stack([jnp.asarray(x)] * outer), params)
     many = many.replace(dense_scale=jnp.array([1.0, 0.0]))
     k = jnp.stack([keys(4, 0)] * outer)  # same games, different params
     state, obs = jax.vmap(env3.reset)(k, many)
-    assert state.pose.shape == (outer, 4, 6, 3)
-    act = jnp.ones((outer, 4, 6, 5)) * 0.5
+    assert state.pose.shape == (outer, 4, 2, 3)
+    act = jnp.ones((outer, 4, 2, 5)) * 0.5
     state, obs, rew, term, trunc, info = jax.vmap(env3.step)(k, state, act, many)
     dense = info["reward_terms"]["base_to_ball"]
     assert float(jnp.abs(dense[1]).max()) == 0.0  # dense terms removed where dense_scale = 0
@@ -489,14 +490,14 @@ def test_actor_noise_is_bounded_and_critic_is_clean(env3):
 
 
 def test_chunked_step_equals_unchunked_step():
-    plain = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0))
-    chunked = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=4))
+    plain = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=1, batch_chunk=0))
+    chunked = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=1, batch_chunk=4))
     params = plain.default_params
-    state, _ = plain.reset(keys(16, 9), params)
-    act = jax.random.uniform(jax.random.key(3), (16, 4, 5), minval=-1, maxval=1)
-    for t in range(3):
-        out_a = jax.jit(plain.step)(keys(16, t), state, act, params)
-        out_b = jax.jit(chunked.step)(keys(16, t), state, act, params)
-        for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
-            np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)
-        state = out_a[0]
+    state, _ = plain.reset(keys(8, 9), params)
+    state = state.replace(time=state.time.at[:2].set(374))  # two games end in this step: auto-reset inside
+    act = jax.random.uniform(jax.random.key(3), (8, 2, 5), minval=-1, maxval=1)
+    out_a = jax.jit(plain.step)(keys(8, 1), state, act, params)
+    out_b = jax.jit(chunked.step)(keys(8, 1), state, act, params)
+    assert bool(out_a[4][:2].all())
+    for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)

@@ -1,0 +1,196 @@
+"""Environment-only throughput: marladona's SoccerEnv against VMAS's football scenario, 3v3, random actions.
+
+For each batch size both environments are warmed up, then stepped for about ``--seconds`` of wall time:
+
+* **ours**: ``jax.jit`` of a ``lax.scan`` over ``--scan-length`` calls of ``SoccerEnv.step`` (the form a
+  training rollout takes), uniform random actions in [-1, 1] for all 6 agents drawn inside the scan,
+  auto-reset on, every game 3v3 (team size fixed), ``block_until_ready`` after each call.
+* **VMAS**: ``vmas.make_env("football", num_envs=B, device="cpu")`` with 3 blue and 3 red agents, the red
+  heuristic AI off so that all 6 agents take uniform random actions as ours do (``--vmas-red-ai`` turns it
+  on), under ``torch.no_grad``. Its control rate is the scenario's own (dt 0.1 s, 2 substeps);
+  ``--vmas-match-rate`` sets it to ours (0.08 s, 4 substeps).
+
+One env step advances every game of the batch by one control step; agent-steps count the 6 agents. Rates come
+from the median duration of the timed calls (ours: one call = ``--scan-length`` steps; VMAS: one step, the
+random actions drawn outside the timing), so that stalls caused by other work on the machine do not dominate.
+Each VMAS measurement runs in a fresh subprocess (``--vmas-in-process`` to disable), once per torch intra-op
+thread count of ``--torch-threads`` (default 1 and the core count), and the fastest counts: on a shared machine
+torch's two threads can stall each other (at batch 4096 one step took ~1 s with 2 threads against ~40 ms
+with 1).
+The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_steps_per_s": ...,
+"ratio_vs_vmas": ...}`` (ratio = ours / VMAS).
+
+    python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--no-vmas]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+import jax
+
+import marladona
+
+TEAM = 3
+JSON_BATCH = 4096
+MIN_CALLS = 5
+"""At least this many timed calls per measurement; the rate is taken from the median call time, which a
+shared machine's stalls (one call taking many times longer) do not move."""
+
+
+def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int) -> float:
+    """Env steps per second of SoccerEnv (3v3) at this batch size."""
+    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=TEAM))
+    params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
+    num_agents = env.num_agents
+
+    @jax.jit
+    def run(state, key):
+        def body(carry, _):
+            state, key = carry
+            key, k_act, k_step = jax.random.split(key, 3)
+            actions = jax.random.uniform(k_act, (batch, num_agents, 5), minval=-1.0, maxval=1.0)
+            state, _, reward, *_ = env.step(jax.random.split(k_step, batch), state, actions, params)
+            return (state, key), reward[0, 0]
+
+        (state, key), r = jax.lax.scan(body, (state, key), None, length=scan_length)
+        return state, key, r
+
+    key = jax.random.key(0)
+    state, _ = jax.jit(env.reset)(jax.random.split(jax.random.key(1), batch), params)
+    for _ in range(warmup_calls):
+        state, key, r = run(state, key)
+    jax.block_until_ready(r)
+    times = []
+    while sum(times) < seconds or len(times) < MIN_CALLS:
+        t0 = time.perf_counter()
+        state, key, r = run(state, key)
+        jax.block_until_ready(r)
+        times.append(time.perf_counter() - t0)
+    return scan_length * batch / statistics.median(times)
+
+
+def bench_vmas(batch: int, seconds: float, warmup_steps: int, red_ai: bool, match_rate: bool) -> float | None:
+    """Env steps per second of VMAS football (3v3) at this batch size, or None if VMAS is not installed."""
+    try:
+        import torch
+        import vmas
+        from vmas.scenarios.football import Scenario
+        from vmas.simulator.core import World
+    except ImportError:
+        return None
+
+    class MatchedRateFootball(Scenario):
+        """VMAS football with our control period (0.08 s) and substeps (4)."""
+
+        def init_world(self, batch_dim, device):
+            world = super().init_world(batch_dim, device)
+            matched = World(batch_dim, device, dt=0.08, drag=world._drag, x_semidim=world.x_semidim,
+                            y_semidim=world.y_semidim, substeps=4)
+            for name in ("agent_size", "pitch_width", "pitch_length", "goal_size", "goal_depth"):
+                setattr(matched, name, getattr(world, name))
+            return matched
+
+    scenario = MatchedRateFootball() if match_rate else "football"
+    env = vmas.make_env(scenario, num_envs=batch, device="cpu", continuous_actions=True, seed=0,
+                        n_blue_agents=TEAM, n_red_agents=TEAM, ai_red_agents=red_ai, ai_blue_agents=False)
+    gen = torch.Generator().manual_seed(0)
+
+    def random_actions():
+        return [2.0 * torch.rand(batch, env.get_agent_action_size(a), generator=gen) - 1.0
+                for a in env.agents]
+
+    with torch.no_grad():
+        env.reset()
+        for _ in range(warmup_steps):
+            env.step(random_actions())
+        times = []
+        while sum(times) < seconds or len(times) < MIN_CALLS:
+            actions = random_actions()
+            t0 = time.perf_counter()
+            env.step(actions)
+            times.append(time.perf_counter() - t0)
+        return batch / statistics.median(times)
+
+
+def _vmas_subprocess(batch: int, threads: int, args: argparse.Namespace) -> float | None:
+    """One VMAS measurement in a fresh Python process. In one long-lived process VMAS's step time depended on
+    what the process had run before (e.g. 20x slower at batch 4096 after a batch-1 run), so every batch size
+    gets a clean process."""
+    cmd = [sys.executable, __file__, "--vmas-worker", str(batch), "--seconds", str(args.seconds),
+           "--vmas-warmup", str(args.vmas_warmup)]
+    cmd += ["--vmas-red-ai"] * args.vmas_red_ai + ["--vmas-match-rate"] * args.vmas_match_rate
+    cmd += ["--torch-threads", str(threads)]
+    out = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip().splitlines()
+    return json.loads(out[-1])["vmas_env_steps_per_s"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 256, 4096, 16384],
+                    help="batch sizes (games)")
+    ap.add_argument("--seconds", type=float, default=3.0, help="timed wall seconds per measurement")
+    ap.add_argument("--scan-length", type=int, default=32, help="env steps per jitted call (ours)")
+    ap.add_argument("--warmup", type=int, default=2, help="warm-up calls (ours; compilation happens here)")
+    ap.add_argument("--vmas-warmup", type=int, default=5, help="warm-up steps (VMAS)")
+    ap.add_argument("--no-vmas", action="store_true", help="measure ours only")
+    ap.add_argument("--torch-threads", type=int, nargs="+", default=[1, os.cpu_count() or 1],
+                    help="torch intra-op thread counts to try for VMAS; the fastest is reported")
+    ap.add_argument("--vmas-in-process", action="store_true",
+                    help="measure VMAS in this process instead of a fresh subprocess per batch size")
+    ap.add_argument("--vmas-worker", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--vmas-red-ai", action="store_true", help="let VMAS's heuristic AI drive the red team")
+    ap.add_argument("--vmas-match-rate", action="store_true",
+                    help="run VMAS at our control period and substeps (0.08 s, 4) instead of its own "
+                         "(0.1 s, 2)")
+    args = ap.parse_args()
+    if args.vmas_worker is not None:
+        try:
+            import torch
+            torch.set_num_threads(args.torch_threads[0])
+        except ImportError:
+            pass       # child process: one VMAS measurement, printed as JSON
+        v = bench_vmas(args.vmas_worker, args.seconds, args.vmas_warmup, args.vmas_red_ai, args.vmas_match_rate)
+        print(json.dumps({"vmas_env_steps_per_s": v}))
+        return
+
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+          f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}")
+    ours, theirs = {}, {}
+    vmas_missing = False
+    print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
+    for batch in args.batches:
+        ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup)
+        print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}", flush=True)
+        if not args.no_vmas and not vmas_missing:
+            if args.vmas_in_process:
+                tries = {None: bench_vmas(batch, args.seconds, args.vmas_warmup, args.vmas_red_ai,
+                                          args.vmas_match_rate)}
+            else:
+                tries = {t: _vmas_subprocess(batch, t, args) for t in args.torch_threads}
+            if any(v is None for v in tries.values()):
+                vmas_missing = True
+                print("VMAS is not installed (pip install torch vmas); measuring ours only.")
+            else:
+                threads, v = max(tries.items(), key=lambda kv: kv[1])
+                theirs[batch] = v
+                note = "" if threads is None else (
+                    f", {threads} torch thread(s); " + ", ".join(f"{t}: {r:,.0f}" for t, r in tries.items()))
+                print(f"{'vmas':<6} {batch:>6} {v:>14,.0f} {v * 2 * TEAM:>15,.0f}   "
+                      f"(ours / vmas = {ours[batch] / v:.1f}{note})", flush=True)
+    b = JSON_BATCH if JSON_BATCH in ours else args.batches[-1]
+    v = theirs.get(b)
+    print(json.dumps({"batch": b, "ours_env_steps_per_s": round(ours[b], 1),
+                      "vmas_env_steps_per_s": None if v is None else round(v, 1),
+                      "ratio_vs_vmas": None if v is None else round(ours[b] / v, 2)}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,125 @@
+"""Time to skill: train the default 3v3 configuration against the bot from scratch and log the win rate against
+wall time.
+
+Every ``--eval-every`` iterations the current policy plays ``--eval-games`` deterministic 3v3 games against the
+bot on the full-size field (the highest field level); the result is appended to ``<run-dir>/time_to_skill.jsonl``
+together with the training wall time so far (the sum of the iterations' times, evaluations excluded). The run
+is an ordinary training run (checkpoints, metrics, TensorBoard), so it can be resumed with ``--resume``. At the
+end (or with ``--export-only``) the checkpoint with the best evaluation is exported, policy only, to
+``--export`` (default ``pretrained/3v3``).
+
+    nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
+    python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it
+    python bench/time_to_skill.py --export-only runs/time_to_skill           # export the best so far
+
+The last line is JSON: ``{"best_win_rate": ..., "best_at_train_s": ..., "reached_80_at_train_s": ..., ...}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+from marladona.evaluate.games import evaluate_policy
+from marladona.train import checkpoint as ckpt_lib
+from marladona.train.config import TrainConfig, config_from_dict
+from marladona.train.runner import read_metrics, save_run_checkpoint, train
+
+CURVE = "time_to_skill.jsonl"
+
+
+class _StopAfter(Exception):
+    """Raised by the hook to end the run once the wall-time budget is used."""
+
+
+def _curve(run_dir: Path) -> list[dict]:
+    path = run_dir / CURVE
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
+def make_hook(eval_every: int, eval_games: int, budget_s: float):
+    """Evaluate every ``eval_every`` iterations and stop once ``budget_s`` seconds of training have run."""
+
+    def hook(run_dir: Path, iteration: int, state, scalars: dict) -> None:
+        train_s = sum(m["perf/iteration_s"] for m in read_metrics(run_dir))
+        stop = train_s >= budget_s
+        if iteration % eval_every and not stop:
+            return
+        config = _saved_config(run_dir)
+        result = evaluate_policy(state.params, config, opponent="bot", games=eval_games, seed=12345)
+        row = {"iteration": iteration, "train_s": round(train_s, 1), "win_rate": result["win_rate"],
+               "win": result["win"], "draw": result["draw"], "loss": result["loss"],
+               "goals_for": result["goals_for"], "goals_against": result["goals_against"],
+               "train_win_rate": scalars.get("game/win_rate"), "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+        with open(run_dir / CURVE, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(f"[time-to-skill] iteration {iteration}, {train_s / 60:.1f} min of training: "
+              f"{100 * result['win_rate']:.1f} % wins vs the bot (W/D/L {result['win']}/{result['draw']}/"
+              f"{result['loss']})", flush=True)
+        if iteration % config.checkpoint_every:  # the runner did not checkpoint this one
+            save_run_checkpoint(run_dir, config, state, iteration)
+        if stop:
+            raise _StopAfter
+
+    return hook
+
+
+def _saved_config(run_dir: Path) -> TrainConfig:
+    return config_from_dict(TrainConfig, json.loads((run_dir / "config.json").read_text()))
+
+
+def export_best(run_dir: Path, export: Path) -> dict:
+    """Export the best evaluated checkpoint still on disk (policy only) and return the curve summary."""
+    curve = _curve(run_dir)
+    on_disk = {int(p.name.split("_")[1]): p for p in ckpt_lib.list_checkpoints(run_dir)}
+    candidates = [row for row in curve if row["iteration"] in on_disk]
+    summary: dict = {"evaluations": len(curve)}
+    if curve:
+        best = max(curve, key=lambda r: (r["win_rate"], -r["iteration"]))
+        summary.update(best_win_rate=best["win_rate"], best_at_train_s=best["train_s"],
+                       best_iteration=best["iteration"])
+        reached = [r for r in curve if r["win_rate"] >= 0.8]
+        summary["reached_80_at_train_s"] = reached[0]["train_s"] if reached else None
+        summary["final_win_rate"] = curve[-1]["win_rate"]
+    if candidates:
+        pick = max(candidates, key=lambda r: (r["win_rate"], r["iteration"]))
+        params, config = ckpt_lib.load_checkpoint(on_disk[pick["iteration"]])
+        ckpt_lib.save_checkpoint(export, params, dataclasses.replace(config, run_dir=None, resume=None),
+                                 pick["iteration"])
+        summary.update(exported=str(export), exported_iteration=pick["iteration"],
+                       exported_win_rate=pick["win_rate"])
+    return summary
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--run-dir", default="runs/time_to_skill")
+    ap.add_argument("--resume", default=None, help="continue this run directory")
+    ap.add_argument("--hours", type=float, default=2.0, help="training wall-time budget (evaluations excluded)")
+    ap.add_argument("--num-envs", type=int, default=TrainConfig().num_envs)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
+    ap.add_argument("--eval-games", type=int, default=200)
+    ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
+    ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
+    args = ap.parse_args()
+    if args.export_only:
+        print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
+        return
+    config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
+                         checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
+    if args.resume:
+        config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)
+    run_dir = Path(args.resume or args.run_dir)
+    try:
+        train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0)])
+    except _StopAfter:
+        pass
+    print(json.dumps(export_best(run_dir, Path(args.export))))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,139 @@
+"""``marladona <command>``: train, evaluate, demo, serve-sim2d.
+
+``marladona train`` and ``marladona evaluate`` are generated from their config dataclasses (tyro), so every
+option is documented in ``--help``; the other commands have their own parsers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from typing import Literal
+
+USAGE = """usage: marladona <command> [options]
+
+commands:
+  train        train the blue team with PPO (marladona train --help)
+  evaluate     play deterministic games of a checkpoint against an adversary
+  demo         simulate scripted games and draw one (no training)
+  serve-sim2d  serve a game to RoboCup Soccer Simulation 2D clients
+"""
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluateArgs:
+    """Play deterministic games of a trained checkpoint (blue) against an adversary (red)."""
+
+    checkpoint: str
+    """Checkpoint directory, or a run directory (its newest checkpoint)."""
+    opponent: Literal["bot", "static", "sim2d"] = "bot"
+    """Red team: the heuristic bot, a static team, or an external Sim2D team (needs --team-cmd)."""
+    games: int = 100
+    """Number of games."""
+    seed: int = 0
+    """Seed of the start positions (and of the Sim2D games)."""
+    field_level: int | None = None
+    """Field level (default: the highest level of the training configuration)."""
+    team_size: int | None = None
+    """Players per team (default: the trained maximum team size)."""
+    team_cmd: str = ""
+    """--opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
+    json: bool = False
+    """Print one JSON line {"games": N, "win": ..., "draw": ..., "loss": ...} instead of the table."""
+
+    def __post_init__(self) -> None:
+        if self.games < 1:
+            raise ValueError(f"EvaluateArgs.games={self.games} is out of range; allowed >= 1")
+        if self.opponent == "sim2d" and not self.team_cmd.strip():
+            raise ValueError("EvaluateArgs.team_cmd is empty; --opponent sim2d needs --team-cmd")
+
+
+def _train(argv: list[str]) -> int:
+    import tyro
+
+    from marladona.train.config import TrainConfig, config_from_dict
+    from marladona.train.runner import train
+
+    default = TrainConfig()
+    resume = _option_value(argv, "--resume")
+    if resume is not None:  # options not given on the command line keep the resumed run's values
+        from pathlib import Path
+
+        path = Path(resume) / "config.json"
+        if not path.is_file():
+            print(f"marladona train: --resume {resume}: no config.json there (not a run directory)",
+                  file=sys.stderr)
+            return 2
+        default = config_from_dict(TrainConfig, json.loads(path.read_text()))
+    config = tyro.cli(TrainConfig, args=argv, default=default, prog="marladona train",
+                      description="Train the blue team with PPO against an adversary (red).")
+    if resume is not None:
+        config = dataclasses.replace(config, resume=resume)
+    _, run_dir = train(config)
+    print(f"run directory: {run_dir}")
+    return 0
+
+
+def _option_value(argv: list[str], name: str) -> str | None:
+    for i, arg in enumerate(argv):
+        if arg == name and i + 1 < len(argv):
+            return argv[i + 1]
+        if arg.startswith(name + "="):
+            return arg.split("=", 1)[1]
+    return None
+
+
+def _evaluate(argv: list[str]) -> int:
+    import tyro
+
+    args = tyro.cli(EvaluateArgs, args=argv, prog="marladona evaluate")
+    if args.opponent == "sim2d":
+        from marladona.sim2d.evaluate import run_sim2d_games
+
+        result = run_sim2d_games(args.team_cmd, args.games, blue=args.checkpoint,
+                                 team_size=args.team_size or 3, seed=args.seed)
+    else:
+        from marladona.evaluate.games import evaluate_policy
+        from marladona.train.checkpoint import load_checkpoint
+
+        params, config = load_checkpoint(args.checkpoint)
+        result = evaluate_policy(params, config, opponent=args.opponent, games=args.games, seed=args.seed,
+                                 field_level=args.field_level, team_size=args.team_size)
+    if args.json:
+        line = {k: result[k] for k in ("games", "win", "draw", "loss")}
+        line.update({k: v for k, v in result.items() if k not in line and k != "per_game"})
+        print(json.dumps(line))
+    else:
+        n = result["games"]
+        print(f"{n} games vs {args.opponent}: win {result['win']} ({100 * result['win'] / n:.1f} %), "
+              f"draw {result['draw']} ({100 * result['draw'] / n:.1f} %), "
+              f"loss {result['loss']} ({100 * result['loss'] / n:.1f} %); "
+              f"goals {result['goals_for']}:{result['goals_against']}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0 if argv else 2
+    command, rest = argv[0], argv[1:]
+    if command == "train":
+        return _train(rest)
+    if command == "evaluate":
+        return _evaluate(rest)
+    if command == "demo":
+        from marladona.demo import main as demo_main
+
+        return demo_main(rest)
+    if command == "serve-sim2d":
+        from marladona.sim2d.server import main as serve_main
+
+        return serve_main(rest)
+    print(f"marladona: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

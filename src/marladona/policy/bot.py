@@ -1,0 +1,261 @@
+"""Role-based heuristic bot (goalkeeper, defenders, attacker) as a pure, jittable policy.
+
+The bot acts from the actor observation alone (:class:`marladona.env.state.AgentObs`), in each agent's team
+frame (own goal at -x, opponent goal at +x), so the same function drives blue and red and any team size
+1..11. It is deterministic; the ``key`` argument exists only so that it has the signature of a learned policy.
+
+Roles, decided independently by every agent from what it observes (itself plus its ``N`` observed teammates):
+
+* **keeper**: in a team of two or more (observed active count >= 2), the agent closest to its own goal centre.
+  It stands between the ball and its goal: on its deepest line (``keeper_line_offset`` in front of the goal
+  line) while the ball is far, drawn toward the ball as it comes near (``keeper_near`` / ``keeper_far``),
+  laterally on the ball's predicted crossing point when the ball rolls toward the goal, clipped to the goal
+  mouth. It rushes (plays as attacker) when the ball is in its own half more than ``rush_line`` from the
+  centre line, within ``rush_distance``, and it is its team's closest agent to the ball. Its kick points away
+  from its own goal centre.
+* **attacker**: among the others, the agent closest to the ball (a lone agent is always the attacker).
+  Farther than ``circle_distance`` from the ball it runs to the ball (led by ``lead_time`` of the ball's
+  motion). Within it, it circles the ball at ``hold_distance`` while misaligned (the angle between "ball to
+  shot target" and "agent to ball" above ``alignment_angle``) and pushes forward when aligned. Its kick points
+  from the ball toward the shot target, so whenever the ball is kickable it is driven at goal.
+* **defender**: every other agent goes to the midpoint between the ball and its own goal centre, kept apart
+  from observed teammates by a short-range repulsion.
+
+The shot target is the point of the opponent goal mouth (``shot_candidates`` points spread over
+``shot_spread`` of the goal half width) whose segment from the ball passes farthest from the observed
+opponents, preferring the centre when several are clear.
+
+With more teammates than observed neighbours (e.g. 11v11 with N = 3) the roles are decided among the observed
+agents only, so a large team may field more than one keeper or attacker; each agent's choice stays a pure
+function of its own observation. The structure follows the public MARLadona code's bot (circle distance
+0.35 m, alignment 1.5 rad). Its gains there are in action units; here every gain is physical (m/s per m,
+rad/s per rad) and the commands are inverted through the environment's square-to-disc remap and speed limits,
+so they are realised exactly within the limits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from marladona.env.state import LOCAL_OBS_FIELDS, AgentObs
+
+
+@struct.dataclass
+class BotParams:
+    """Constants of the heuristic bot (a pytree: every field may be traced)."""
+
+    # --- environment model (defaults = EnvParams defaults; see :meth:`from_env`) -------------------------
+    ref_half_length: float = 2.7
+    """Reference half length (m) that normalises the field-info entry hl (EnvParams.ref_half_length)."""
+    ref_half_width: float = 1.8
+    """Reference half width (m) that normalises the field-info entry hw (EnvParams.ref_half_width)."""
+    max_speed_forward: float = 0.35
+    """Forward speed reached at action v_x = 1 (m/s)."""
+    max_speed_backward: float = 0.25
+    """Backward speed reached at action v_x = -1 (m/s)."""
+    max_speed_lateral: float = 0.25
+    """Sideways speed reached at action v_y = +-1 (m/s)."""
+    max_yaw_rate: float = 2.5
+    """Yaw rate reached at action v_theta = +-1 (rad/s)."""
+    kick_speed_forward: float = 0.5
+    """Commanded ball speed at kick k_x = +-1 (m/s)."""
+    kick_speed_lateral: float = 1.0
+    """Commanded ball speed at kick k_y = +-1 (m/s)."""
+    # --- behaviour ---------------------------------------------------------------------------------------
+    pos_gain: float = 4.0
+    """Position error to velocity command (m/s per m), saturated at the speed limits."""
+    yaw_gain: float = 6.0
+    """Bearing to the ball to yaw-rate command (rad/s per rad), saturated at the yaw-rate limit."""
+    strafe_gain: float = 0.5
+    """Misalignment to sideways speed while circling the ball (m/s per rad)."""
+    circle_distance: float = 0.35
+    """Within this distance of the ball (m) the attacker circles / pushes instead of running to it."""
+    hold_distance: float = 0.25
+    """Distance (m) the attacker keeps from the ball while circling it misaligned."""
+    alignment_angle: float = 1.5
+    """The attacker pushes when its misalignment is below this angle (rad)."""
+    lead_time: float = 0.5
+    """The attacker runs to where the ball will be after this time at its current velocity (s)."""
+    shot_candidates: int = struct.field(pytree_node=False, default=5)
+    """Number of candidate shot points across the goal mouth (static)."""
+    shot_spread: float = 0.7
+    """Candidate shot points span this fraction of the goal half width on each side of the centre."""
+    shot_clearance_cap: float = 0.4
+    """Clearance from opponents (m) beyond which a shot line counts as fully open (then the centre wins)."""
+    keeper_line_offset: float = 0.2
+    """The keeper's deepest position is this far in front of its goal line (m)."""
+    keeper_near: float = 0.3
+    """Keeper blend ratio = clip(ball-to-own-goal distance, keeper_near, keeper_far) / keeper_far (m) ..."""
+    keeper_far: float = 2.0
+    """... so at ratio 1 (ball far) it stands on its deepest line, and toward ratio 0 it follows the ball."""
+    rush_distance: float = 0.5
+    """The keeper rushes the ball when it is closer than this (m) ..."""
+    rush_line: float = 0.5
+    """... and at least this far (m) into the keeper's own half."""
+    separation_distance: float = 0.4
+    """Defenders closer than this to an observed teammate (m) are pushed apart."""
+    separation_gain: float = 1.0
+    """Repulsion speed per metre of intrusion (m/s per m)."""
+
+    @classmethod
+    def from_env(cls, env_params, **overrides) -> BotParams:
+        """Bot constants matching an :class:`marladona.env.params.EnvParams` (speed limits, kick speeds)."""
+        names = ("ref_half_length", "ref_half_width", "max_speed_forward", "max_speed_backward",
+                 "max_speed_lateral", "max_yaw_rate", "kick_speed_forward", "kick_speed_lateral")
+        values = {n: getattr(env_params, n) for n in names}
+        values.update(overrides)
+        return cls(**values)
+
+
+# --- geometry helpers (pure, elementwise) ---------------------------------------------------------------
+
+def _wrap(angle: jax.Array) -> jax.Array:
+    return jnp.arctan2(jnp.sin(angle), jnp.cos(angle))
+
+
+def _to_body(x: jax.Array, y: jax.Array, s: jax.Array, c: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Rotate a team-frame vector (x, y) into the body frame of yaw with (sin, cos) = (s, c)."""
+    return c * x + s * y, -s * x + c * y
+
+
+def disc_to_square(u: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Inverse of the square-to-disc remap ``(x sqrt(1 - y^2/2), y sqrt(1 - x^2/2))`` (paper eq. 1).
+
+    ``(u, v)`` must lie in the closed unit disc; the result lies in ``[-1, 1]^2``.
+    """
+    r8 = 2.0 * math.sqrt(2.0)
+    a = 2.0 + u * u - v * v
+    b = 2.0 - u * u + v * v
+    x = 0.5 * jnp.sqrt(jnp.maximum(a + r8 * u, 0.0)) - 0.5 * jnp.sqrt(jnp.maximum(a - r8 * u, 0.0))
+    y = 0.5 * jnp.sqrt(jnp.maximum(b + r8 * v, 0.0)) - 0.5 * jnp.sqrt(jnp.maximum(b - r8 * v, 0.0))
+    return jnp.clip(x, -1.0, 1.0), jnp.clip(y, -1.0, 1.0)
+
+
+def _move_action(vx: jax.Array, vy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
+    """Body-frame velocity (m/s) -> action (a_x, a_y); scaled down (direction kept) to the speed limits."""
+    u = vx / jnp.where(vx >= 0.0, p.max_speed_forward, p.max_speed_backward)
+    v = vy / p.max_speed_lateral
+    scale = 1.0 / jnp.maximum(jnp.hypot(u, v), 1.0)
+    return disc_to_square(u * scale, v * scale)
+
+
+def _kick_action(dx: jax.Array, dy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
+    """Body-frame kick direction -> the strongest kick whose commanded ball velocity has that direction."""
+    u = dx / p.kick_speed_forward
+    v = dy / p.kick_speed_lateral
+    n = jnp.maximum(jnp.hypot(u, v), 1e-9)
+    return disc_to_square(u / n, v / n)
+
+
+def _segment_distance(px, py, ax, ay, bx, by):
+    """Distance from point p to segment a-b (broadcasting)."""
+    ex, ey = bx - ax, by - ay
+    t = jnp.clip(((px - ax) * ex + (py - ay) * ey) / jnp.maximum(ex * ex + ey * ey, 1e-9), 0.0, 1.0)
+    return jnp.hypot(px - ax - t * ex, py - ay - t * ey)
+
+
+# --- the policy -----------------------------------------------------------------------------------------
+
+def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | None = None) -> jax.Array:
+    """Actions ``[B, A, 5]`` in [-1, 1] (v_x, v_y, v_theta, k_x, k_y; body frame) for every agent slot.
+
+    ``obs`` is an :class:`AgentObs` (``local [B, A, 18]``, neighbours ``[B, A, N, 4H]`` with masks). Inactive
+    slots (all-zero observation) get zero actions. ``key`` is unused (the bot is deterministic).
+    """
+    del key
+    p = BotParams() if params is None else params
+    loc = obs.local
+    fi = loc[..., LOCAL_OBS_FIELDS["field_info"]]
+    active = fi[..., 4] > 0.5                                                   # [B, A]
+    hl = jnp.maximum(fi[..., 2] * p.ref_half_length, 1e-3)
+    hw = jnp.maximum(fi[..., 3] * p.ref_half_width, 1e-3)
+    ghw = jnp.abs(fi[..., 0]) * hw
+    n_team = loc[..., LOCAL_OBS_FIELDS["counts"]][..., 0]
+
+    x, y = loc[..., 0] * hl, loc[..., 1] * hw
+    s, c = loc[..., 2], loc[..., 3]
+    bx, by = loc[..., 7] * hl, loc[..., 8] * hw
+    bvx, bvy = loc[..., 9], loc[..., 10]
+
+    # Teammates / opponents (current poses, metres), [B, A, N].
+    hl_n, hw_n = hl[..., None], hw[..., None]
+    mx, my = obs.mates[..., 0] * hl_n, obs.mates[..., 1] * hw_n
+    ox, oy = obs.opps[..., 0] * hl_n, obs.opps[..., 1] * hw_n
+    mmask, omask = obs.mates_mask, obs.opps_mask
+    big = jnp.float32(1e6)
+
+    # --- roles ------------------------------------------------------------------------------------------
+    d_goal_self = jnp.hypot(x + hl, y)
+    d_goal_mates = jnp.where(mmask, jnp.hypot(mx + hl_n, my), big)
+    d_ball_self = jnp.hypot(bx - x, by - y)
+    d_ball_mates = jnp.where(mmask, jnp.hypot(mx - bx[..., None], my - by[..., None]), big)
+    team_play = n_team > 1.5
+    is_keeper = team_play & (d_goal_self < jnp.min(d_goal_mates, axis=-1))
+    # A non-keeper ignores the teammate it takes for the keeper (the observed one closest to the own goal).
+    slot = jnp.arange(mmask.shape[-1])
+    mate_keeper = team_play[..., None] & (slot == jnp.argmin(d_goal_mates, axis=-1)[..., None])
+    closest_to_ball = d_ball_self < jnp.min(d_ball_mates, axis=-1)
+    closest_field_player = d_ball_self < jnp.min(jnp.where(mate_keeper, big, d_ball_mates), axis=-1)
+    keeper_rush = (is_keeper & closest_to_ball & (d_ball_self < p.rush_distance) & (bx < -p.rush_line))
+    is_attacker = (~is_keeper & closest_field_player) | keeper_rush
+
+    # --- shot target: the clearest point of the opponent goal mouth --------------------------------------
+    k = p.shot_candidates
+    frac = jnp.linspace(-1.0, 1.0, k) if k > 1 else jnp.zeros((1,))
+    ty_c = ghw[..., None] * p.shot_spread * frac                                 # [B, A, K]
+    tx_c = hl[..., None] + jnp.zeros_like(ty_c)
+    clear = _segment_distance(ox[..., None, :], oy[..., None, :], bx[..., None, None], by[..., None, None],
+                              tx_c[..., None], ty_c[..., None])                   # [B, A, K, N]
+    clear = jnp.min(jnp.where(omask[..., None, :], clear, big), axis=-1)
+    score = jnp.minimum(clear, p.shot_clearance_cap) - 0.01 * jnp.abs(frac)
+    best = jnp.argmax(score, axis=-1)
+    tx = jnp.take_along_axis(tx_c, best[..., None], axis=-1)[..., 0]
+    ty = jnp.take_along_axis(ty_c, best[..., None], axis=-1)[..., 0]
+
+    # --- attacker ---------------------------------------------------------------------------------------
+    # Misalignment: angle from the desired agent direction seen from the ball (away from the target) to the
+    # actual one; positive: the agent should circle clockwise, i.e. move to its left while facing the ball.
+    mis = _wrap(jnp.arctan2(y - by, x - bx) - jnp.arctan2(by - ty, bx - tx))
+    rbx, rby = _to_body(bx - x, by - y, s, c)                                     # ball in the body frame
+    lx, ly = _to_body(bx + p.lead_time * bvx - x, by + p.lead_time * bvy - y, s, c)
+    near = d_ball_self < p.circle_distance
+    aligned = jnp.abs(mis) < p.alignment_angle
+    att_vx = jnp.where(near, jnp.where(aligned, p.max_speed_forward, p.pos_gain * (rbx - p.hold_distance)),
+                       p.pos_gain * lx)
+    att_vy = jnp.where(near, p.strafe_gain * mis, p.pos_gain * ly)
+    att_kx, att_ky = _to_body(tx - bx, ty - by, s, c)
+
+    # --- keeper -----------------------------------------------------------------------------------------
+    d_ball_goal = jnp.hypot(bx + hl, by)
+    ratio = jnp.clip(d_ball_goal, p.keeper_near, p.keeper_far) / p.keeper_far
+    kx_t = ratio * (-hl + p.keeper_line_offset) + (1.0 - ratio) * bx
+    approaching = bvx < -0.05
+    t_cross = jnp.where(approaching, (bx + hl) / jnp.maximum(-bvx, 0.05), 0.0)
+    y_cross = jnp.where(approaching, by + bvy * t_cross, by)
+    ky_t = jnp.clip(ratio * y_cross + (1.0 - ratio) * by, -ghw, ghw)
+    kpx, kpy = _to_body(kx_t - x, ky_t - y, s, c)
+    kee_kx, kee_ky = _to_body(bx + hl, by, s, c)
+
+    # --- defender ---------------------------------------------------------------------------------------
+    dmx, dmy = x[..., None] - mx, y[..., None] - my
+    dm = jnp.maximum(jnp.hypot(dmx, dmy), 1e-6)
+    push = jnp.where(mmask, p.separation_gain * jnp.maximum(p.separation_distance - dm, 0.0) / dm, 0.0)
+    dfx_t = 0.5 * (bx - hl) - x + jnp.sum(push * dmx, axis=-1)
+    dfy_t = 0.5 * by - y + jnp.sum(push * dmy, axis=-1)
+    dpx, dpy = _to_body(dfx_t, dfy_t, s, c)
+
+    # --- compose ----------------------------------------------------------------------------------------
+    is_def = ~is_keeper & ~is_attacker
+    vx = jnp.where(is_attacker, att_vx, jnp.where(is_def, p.pos_gain * dpx, p.pos_gain * kpx))
+    vy = jnp.where(is_attacker, att_vy, jnp.where(is_def, p.pos_gain * dpy, p.pos_gain * kpy))
+    kdx = jnp.where(is_keeper & ~keeper_rush, kee_kx, att_kx)
+    kdy = jnp.where(is_keeper & ~keeper_rush, kee_ky, att_ky)
+    ax, ay = _move_action(vx, vy, p)
+    aw = jnp.clip(p.yaw_gain * jnp.arctan2(rby, rbx) / p.max_yaw_rate, -1.0, 1.0)
+    akx, aky = _kick_action(kdx, kdy, p)
+    act = jnp.stack([ax, ay, aw, akx, aky], axis=-1)
+    return jnp.where(active[..., None], jnp.nan_to_num(act), 0.0)

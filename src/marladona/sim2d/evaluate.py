@@ -1,0 +1,155 @@
+"""Play our team against an installed Sim2D team: ``run_sim2d_games`` (``marladona evaluate --opponent
+sim2d``).
+
+::
+
+    run_sim2d_games(team_cmd: str, games: int = 1, *, blue: str = "bot", team_size: int = 3,
+                    half_time_s: float = 15.0, synch: bool = True, fullstate: bool = False,
+                    host: str = "127.0.0.1", seed: int = 0, game_timeout_s: float = 600.0,
+                    log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
+                    connect_wait: int = 300) -> dict
+
+For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
+placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
+e.g. ``"/opt/helios-base/src/start.sh -h {host} -p {port} -P {coach_port} -t HELIOS -n {team_size}"``. The
+team plays side l (our red); ``blue`` (``bot`` or a checkpoint path) plays side r. When the game is over the
+team's process group is terminated. The result counts wins / draws / losses from blue's point of view and
+averages the game metrics.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import re
+import signal
+import subprocess
+import tempfile
+
+from marladona.sim2d.game import GameConfig
+from marladona.sim2d.server import ServerConfig, Sim2DServer
+
+WARNING_RE = re.compile(
+    r"lost (dash|turn|move|turn_neck|change_view|say|pointto|attentionto)\?|does not match|"
+    r"unknown parameter|illegal|\bERROR\b|\bwarning\b|got see without|called twice",
+    re.IGNORECASE,
+)
+"""Lines of a Sim2D client's output that point at a protocol mismatch (librcsc's own diagnostics)."""
+PERCEPTION_RE = re.compile(r"lost (kick|catch|tackle)\?")
+"""librcsc's "lost kick?": the client believed the ball kickable and the server did not (a perception error of
+the client, e.g. from the quantised vision, rather than a protocol error)."""
+
+
+def _kill_group(proc: asyncio.subprocess.Process) -> None:
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            return
+        except PermissionError:
+            return
+
+
+async def _play_one(cfg: ServerConfig, team_cmd: str, log_path: str, game_timeout_s: float) -> dict:
+    server = Sim2DServer(cfg, log=lambda m: None)
+    await server.start()
+    cmd = team_cmd.format(
+        host=cfg.host, port=server.port, coach_port=server.coach_port, team_size=cfg.game.team_size
+    )
+    with open(log_path, "wb") as log:
+        proc = await asyncio.create_subprocess_shell(
+            cmd, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+        )
+        try:
+            summary = await asyncio.wait_for(server.run(), game_timeout_s)
+        except asyncio.TimeoutError:
+            summary = server.game.summary()
+            summary["timed_out"] = True
+        finally:
+            server.close()
+            _kill_group(proc)
+            try:
+                await asyncio.wait_for(proc.wait(), 10)
+            except asyncio.TimeoutError:
+                pass
+    with open(log_path, errors="replace") as f:
+        lines = f.read().splitlines()
+    summary["client_warnings"] = [ln for ln in lines if WARNING_RE.search(ln)][:200]
+    summary["client_lost_kicks"] = sum(1 for ln in lines if PERCEPTION_RE.search(ln))
+    summary["client_log"] = log_path
+    return summary
+
+
+def run_sim2d_games(
+    team_cmd: str,
+    games: int = 1,
+    *,
+    blue: str = "bot",
+    team_size: int = 3,
+    half_time_s: float = 15.0,
+    synch: bool = True,
+    fullstate: bool = False,
+    host: str = "127.0.0.1",
+    seed: int = 0,
+    game_timeout_s: float = 600.0,
+    log_dir: str | None = None,
+    world: str = "env",
+    kick_off_wait: int = 20,
+    connect_wait: int = 300,
+) -> dict:
+    """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
+    docstring).
+
+    Returns ``{"games", "win", "draw", "loss", "win_rate", "goals_for", "goals_against", "ownership",
+    "passes", "ownership_losses", "duration_s", "cycles_per_s", "client_warnings", "client_lost_kicks",
+    "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view.
+    """
+    if games < 1:
+        raise ValueError(f"games={games} is out of range; allowed >= 1")
+    if not team_cmd.strip():
+        raise ValueError("team_cmd is empty; give the command that starts the Sim2D team")
+    log_dir = log_dir or tempfile.mkdtemp(prefix="sim2d-team-")
+    os.makedirs(log_dir, exist_ok=True)
+    per_game = []
+    for i in range(games):
+        gc = GameConfig(
+            team_size=team_size,
+            half_time_s=half_time_s,
+            synch=synch,
+            fullstate=fullstate,
+            blue=blue,
+            seed=seed + i,
+            kick_off_wait=kick_off_wait,
+            connect_wait=connect_wait,
+        )
+        cfg = ServerConfig(host=host, port=0, coach_port=0, synch=synch, world=world, game=gc)
+        per_game.append(
+            asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))
+        )
+    n = len(per_game)
+    outcomes = [g["outcome_blue"] for g in per_game]
+
+    def mean(f):
+        return sum(f(g) for g in per_game) / n
+
+    rates = [g["cycles_per_s"] for g in per_game if g.get("cycles_per_s")]
+    return {
+        "games": n,
+        "win": outcomes.count("win"),
+        "draw": outcomes.count("draw"),
+        "loss": outcomes.count("loss"),
+        "win_rate": outcomes.count("win") / n,
+        "goals_for": mean(lambda g: g["blue"]["goals"]),
+        "goals_against": mean(lambda g: g["red"]["goals"]),
+        "ownership": mean(lambda g: g["blue"]["ownership"]),
+        "opponent_ownership": mean(lambda g: g["red"]["ownership"]),
+        "passes": mean(lambda g: g["blue"]["passes"]),
+        "opponent_passes": mean(lambda g: g["red"]["passes"]),
+        "ownership_losses": mean(lambda g: g["blue"]["ownership_losses"]),
+        "opponent_ownership_losses": mean(lambda g: g["red"]["ownership_losses"]),
+        "duration_s": mean(lambda g: g["duration_s"]),
+        "cycles_per_s": sum(rates) / len(rates) if rates else None,
+        "client_warnings": [w for g in per_game for w in g["client_warnings"]][:200],
+        "client_lost_kicks": sum(g["client_lost_kicks"] for g in per_game),
+        "per_game": per_game,
+    }

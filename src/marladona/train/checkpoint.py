@@ -1,0 +1,173 @@
+"""Checkpoints without pickle: msgpack (``flax.serialization``) for arrays, JSON for everything else.
+
+A checkpoint is a directory::
+
+    checkpoint.json      {"format": 1, "iteration": N, "config": <TrainConfig as JSON>}
+    policy.msgpack       the network parameters {"actor": ..., "critic": ...}
+    train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
+                         observations, RNG key, iteration; what ``--resume`` needs
+
+It is written into a temporary sibling directory and renamed into place, so a crash never leaves a partial
+checkpoint behind; ``checkpoint.json`` is written last inside it. A run directory keeps its checkpoints in
+``checkpoints/iter_<N>/``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import numpy as np
+from flax import serialization
+
+from marladona.train.config import TrainConfig, config_from_dict, config_to_dict
+
+FORMAT_VERSION = 1
+CHECKPOINT_DIR = "checkpoints"
+_META = "checkpoint.json"
+_POLICY = "policy.msgpack"
+_STATE = "train_state.msgpack"
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory and ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_json(path: str | os.PathLike, obj: Any) -> None:
+    """JSON version of :func:`atomic_write_bytes` (indented, sorted keys)."""
+    atomic_write_bytes(path, (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode())
+
+
+def _to_host(tree: Any) -> Any:
+    return jax.tree.map(np.asarray, jax.device_get(tree))
+
+
+def save_checkpoint(path: str | os.PathLike, params: Any, config: TrainConfig, iteration: int,
+                    train_state: Any | None = None) -> Path:
+    """Write a checkpoint directory at ``path`` (replacing an existing one) and return its path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
+    try:
+        (tmp / _POLICY).write_bytes(serialization.to_bytes(_to_host(params)))
+        if train_state is not None:
+            (tmp / _STATE).write_bytes(serialization.to_bytes(_to_host(train_state)))
+        meta = {"format": FORMAT_VERSION, "iteration": int(iteration), "config": config_to_dict(config)}
+        (tmp / _META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        for f in tmp.iterdir():
+            with open(f, "rb") as fh:
+                os.fsync(fh.fileno())
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return path
+
+
+def checkpoint_name(iteration: int) -> str:
+    return f"iter_{iteration:08d}"
+
+
+def list_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
+    """Complete checkpoints of a run, oldest first."""
+    root = Path(run_dir) / CHECKPOINT_DIR
+    if not root.is_dir():
+        return []
+    found = [p for p in root.iterdir() if p.is_dir() and p.name.startswith("iter_") and (p / _META).is_file()]
+    return sorted(found, key=lambda p: p.name)
+
+
+def resolve_checkpoint(path: str | os.PathLike) -> Path:
+    """A checkpoint directory from a checkpoint directory or a run directory (its newest checkpoint)."""
+    path = Path(path)
+    if (path / _META).is_file():
+        return path
+    found = list_checkpoints(path)
+    if found:
+        return found[-1]
+    raise FileNotFoundError(f"{path} is neither a checkpoint directory (no {_META}) nor a run directory with "
+                            f"checkpoints in {CHECKPOINT_DIR}/")
+
+
+def read_meta(path: str | os.PathLike) -> dict[str, Any]:
+    """The parsed ``checkpoint.json`` of a checkpoint (or run) directory."""
+    ckpt = resolve_checkpoint(path)
+    meta = json.loads((ckpt / _META).read_text())
+    if meta.get("format") != FORMAT_VERSION:
+        raise ValueError(f"{ckpt / _META}: unsupported checkpoint format {meta.get('format')!r} "
+                         f"(this version reads {FORMAT_VERSION})")
+    return meta
+
+
+class Checkpoint(NamedTuple):
+    """A loaded checkpoint: unpacks as ``params, config = load_checkpoint(path)``."""
+
+    params: Any
+    """Network parameters ``{"actor": ..., "critic": ...}``."""
+    config: TrainConfig
+    """The run's configuration."""
+
+    @property
+    def env_config(self):
+        """The static environment shapes the policy was trained with."""
+        return self.config.env
+
+    def network(self):
+        """The :class:`~marladona.policy.gee.ActorCritic` these parameters belong to."""
+        from marladona.policy.gee import ActorCritic
+
+        return ActorCritic(self.config.network)
+
+    def policy(self, obs: Any, key: jax.Array | None = None) -> jax.Array:
+        """Deterministic actions (the Beta means) ``[..., 5]`` for every agent of ``obs`` (an ``AgentObs``, each
+        slot in its own team frame); ``key`` is unused."""
+        del key
+        return self.network().deterministic_action(self.params, obs)
+
+
+def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
+    """Policy parameters ``{"actor": ..., "critic": ...}`` and the :class:`TrainConfig` of a checkpoint.
+
+    ``path`` is a checkpoint directory or a run directory (then its newest checkpoint is used).
+    """
+    ckpt = resolve_checkpoint(path)
+    meta = read_meta(ckpt)
+    params = serialization.msgpack_restore((ckpt / _POLICY).read_bytes())
+    params = jax.tree.map(jax.numpy.asarray, params)
+    return Checkpoint(params, config_from_dict(TrainConfig, meta["config"]))
+
+
+def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
+    """Restore the full training state saved in a checkpoint into the structure of ``template`` (e.g. from
+    ``jax.eval_shape``); returns ``(state, iteration)``."""
+    ckpt = resolve_checkpoint(path)
+    meta = read_meta(ckpt)
+    if not (ckpt / _STATE).is_file():
+        raise FileNotFoundError(f"{ckpt} holds only policy parameters (no {_STATE}); it cannot be resumed")
+    host_template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), template)
+    state = serialization.from_bytes(host_template, (ckpt / _STATE).read_bytes())
+    for want, got in zip(jax.tree.leaves(host_template), jax.tree.leaves(state), strict=True):
+        if np.shape(want) != np.shape(got) or np.asarray(got).dtype != want.dtype:
+            raise ValueError(f"{ckpt / _STATE} does not match this configuration (array {np.shape(got)} "
+                             f"{np.asarray(got).dtype} where {want.shape} {want.dtype} is expected)")
+    return jax.tree.map(jax.numpy.asarray, state), int(meta["iteration"])

@@ -1,0 +1,183 @@
+"""Frozen, validated configuration of a training run; the ``marladona train`` CLI is generated from it.
+
+Defaults are the paper's (Table 3) and the public code's PPO settings. Every run writes its resolved
+:class:`TrainConfig` as ``config.json`` in its run directory; :func:`config_to_dict` / :func:`config_from_dict`
+convert without pickle.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import typing
+from typing import Any, Literal
+
+from marladona.config import EnvConfig, check_int, check_range
+from marladona.env.params import EnvParams
+from marladona.policy.gee import NetworkConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """PPO as in rsl_rl (clipped surrogate and value loss, entropy bonus, KL-adaptive learning rate)."""
+
+    num_steps: int = 48
+    """Control steps per game per iteration (rollout length; 48 x 0.08 s = 3.84 s of play)."""
+    num_epochs: int = 5
+    """Passes over the iteration's samples."""
+    num_minibatches: int = 4
+    """Minibatches per epoch (gradient steps per iteration = num_epochs * num_minibatches)."""
+    gamma: float = 0.99
+    """Discount factor per control step."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    clip_ratio: float = 0.2
+    """PPO clip range of the probability ratio (also the value clip range when clip_value_loss)."""
+    clip_value_loss: bool = True
+    """Use the clipped value loss max((V - R)^2, (V_old + clip(V - V_old) - R)^2)."""
+    value_loss_coef: float = 1.0
+    """Weight of the value loss."""
+    entropy_coef: float = 0.003
+    """Weight of the entropy bonus (joint entropy of the 5 action Betas)."""
+    learning_rate: float = 1e-3
+    """Initial Adam learning rate (adapted from the KL when lr_schedule is 'adaptive')."""
+    lr_schedule: Literal["adaptive", "fixed"] = "adaptive"
+    """'adaptive': before every minibatch step, divide the rate by 1.5 if KL > 2 desired_kl, multiply it by 1.5 if
+    0 < KL < desired_kl / 2 (rsl_rl); 'fixed': keep learning_rate."""
+    desired_kl: float = 0.01
+    """Target KL(old || new) per sample for the adaptive schedule."""
+    lr_min: float = 1e-5
+    """Lower bound of the adaptive learning rate."""
+    lr_max: float = 1e-2
+    """Upper bound of the adaptive learning rate."""
+    max_grad_norm: float = 1.0
+    """Gradients are clipped to this global norm."""
+    adam_eps: float = 1e-8
+    """Adam epsilon."""
+    gradient_chunk: int = 1024
+    """Rows per forward/backward pass inside a minibatch (the minibatch gradient is the sum over its chunks):
+    a compute layout, not a hyperparameter; about 1024 keeps the activations in the CPU caches."""
+    normalize_advantages: bool = True
+    """Normalise the advantages to zero mean and unit std over the iteration's active samples."""
+    mirror_augmentation: bool = False
+    """Double every minibatch with its y-mirrored copy (observations and actions mirrored, old log-prob,
+    advantage and return reused; the KL for the learning rate uses the original half). Doubles the update cost."""
+
+    def __post_init__(self) -> None:
+        check_int("PPOConfig.num_steps", self.num_steps, 1, 100_000)
+        check_int("PPOConfig.num_epochs", self.num_epochs, 1, 1000)
+        check_int("PPOConfig.num_minibatches", self.num_minibatches, 1, 100_000)
+        check_range("PPOConfig.gamma", self.gamma, 0.0, 1.0)
+        check_range("PPOConfig.gae_lambda", self.gae_lambda, 0.0, 1.0)
+        check_range("PPOConfig.clip_ratio", self.clip_ratio, 0.0, 1.0, lo_open=True)
+        check_range("PPOConfig.value_loss_coef", self.value_loss_coef, 0.0, None)
+        check_range("PPOConfig.entropy_coef", self.entropy_coef, 0.0, None)
+        check_range("PPOConfig.learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
+        if self.lr_schedule not in ("adaptive", "fixed"):
+            raise ValueError(f"PPOConfig.lr_schedule={self.lr_schedule!r} must be 'adaptive' or 'fixed'")
+        check_range("PPOConfig.desired_kl", self.desired_kl, 0.0, None, lo_open=True)
+        check_range("PPOConfig.lr_min", self.lr_min, 0.0, 1.0, lo_open=True)
+        check_range("PPOConfig.lr_max", self.lr_max, self.lr_min, 1.0)
+        if self.lr_schedule == "adaptive":
+            check_range("PPOConfig.learning_rate", self.learning_rate, self.lr_min, self.lr_max)
+        check_range("PPOConfig.max_grad_norm", self.max_grad_norm, 0.0, None, lo_open=True)
+        check_range("PPOConfig.adam_eps", self.adam_eps, 0.0, 1.0, lo_open=True)
+        check_int("PPOConfig.gradient_chunk", self.gradient_chunk, 1, 10_000_000)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """A training run: blue (the trainee) plays red (the adversary) in ``num_envs`` parallel games."""
+
+    run_dir: str | None = None
+    """Run directory for config, logs and checkpoints (default: runs/<date>-<time>)."""
+    resume: str | None = None
+    """Continue the run in this directory exactly where its latest checkpoint stopped (its saved config is used;
+    only iterations, checkpoint_every, keep_checkpoints and progress may be changed)."""
+    iterations: int = 1000
+    """Total training iterations (one rollout of ppo.num_steps per game, then the PPO update)."""
+    seed: int = 0
+    """Seed of every random draw of the run (initial parameters, games, actions, minibatches)."""
+    num_envs: int = 512
+    """Parallel games."""
+    adversary: str = "bot"
+    """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
+    checkpoint_every: int = 50
+    """Write a checkpoint every this many iterations (and always after the last one)."""
+    keep_checkpoints: int = 5
+    """Keep only the newest this many checkpoints (0 keeps all)."""
+    progress: bool = True
+    """Show a live progress bar (a plain log line per iteration when off)."""
+    network: NetworkConfig = NetworkConfig()
+    """Actor and critic layer sizes."""
+    ppo: PPOConfig = PPOConfig()
+    """PPO settings."""
+    env: EnvConfig = EnvConfig()
+    """Static environment shapes."""
+    env_params: EnvParams = EnvParams()
+    """Numeric environment parameters."""
+
+    def __post_init__(self) -> None:
+        check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)
+        check_int("TrainConfig.seed", self.seed, 0, 2**31 - 1)
+        check_int("TrainConfig.num_envs", self.num_envs, 1, 10_000_000)
+        check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
+        check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
+        from marladona.train.adversary import ADVERSARIES
+
+        if self.adversary not in ADVERSARIES:
+            raise ValueError(f"TrainConfig.adversary={self.adversary!r} is not one of {sorted(ADVERSARIES)}")
+        samples = self.num_envs * self.env.max_team_size * self.ppo.num_steps
+        if self.ppo.num_minibatches > samples:
+            raise ValueError(f"PPOConfig.num_minibatches={self.ppo.num_minibatches} exceeds the {samples} agent "
+                             "slots of one iteration (num_envs * max_team_size * num_steps)")
+        self.env_params.validate(self.env)
+
+    @property
+    def expected_active_samples(self) -> float:
+        """Expected active blue agent-steps per iteration (team sizes uniform in the params' range)."""
+        mean_team = 0.5 * (self.env_params.team_size_min + self.env_params.team_size_max)
+        return self.num_envs * self.ppo.num_steps * mean_team
+
+    @property
+    def minibatch_size(self) -> int:
+        """Rows computed per minibatch step: the expected active samples per minibatch plus 3 %, so that an
+        epoch is usually exactly ``ppo.num_minibatches`` steps while the inactive slots are skipped."""
+        per = math.ceil(1.03 * self.expected_active_samples / self.ppo.num_minibatches)
+        return min(per, math.ceil(self.samples_per_iteration / self.ppo.num_minibatches))
+
+    @property
+    def samples_per_iteration(self) -> int:
+        """Blue agent slots per iteration (active or not): ``num_envs * max_team_size * num_steps``."""
+        return self.num_envs * self.env.max_team_size * self.ppo.num_steps
+
+
+# ---------------------------------------------------------------------------------------------------------
+def config_to_dict(config: Any) -> Any:
+    """A JSON-ready dict of a (nested) config dataclass; tuples become lists."""
+    if dataclasses.is_dataclass(config):
+        return {f.name: config_to_dict(getattr(config, f.name)) for f in dataclasses.fields(config)}
+    if isinstance(config, (tuple, list)):
+        return [config_to_dict(v) for v in config]
+    return config
+
+
+def _tuplify(value: Any) -> Any:
+    return tuple(_tuplify(v) for v in value) if isinstance(value, list) else value
+
+
+def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
+    """Inverse of :func:`config_to_dict` for the dataclass ``cls`` (unknown keys are an error)."""
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"{cls.__name__}: unknown config keys {sorted(unknown)}")
+    kwargs = {}
+    for name, value in data.items():
+        hint = hints[name]
+        if dataclasses.is_dataclass(hint) and isinstance(value, dict):
+            kwargs[name] = config_from_dict(hint, value)
+        else:
+            kwargs[name] = _tuplify(value)
+    return cls(**kwargs)

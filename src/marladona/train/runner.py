@@ -1,0 +1,257 @@
+"""The outer training loop: run directory, jitted epochs, progress, logs, checkpoints, exact resume.
+
+A run directory holds::
+
+    config.json      the resolved TrainConfig
+    git.json         commit of the code that ran (and git.diff when the tree had changes)
+    metrics.jsonl    one JSON object per iteration, namespaced keys (train/, loss/, perf/, reward/<term>, game/)
+    tb/              TensorBoard event files (the same scalars)
+    checkpoints/iter_<N>/   see marladona.train.checkpoint
+
+Everything a run carries between iterations lives in the jitted :class:`~marladona.train.ppo.TrainState`, so
+resuming from a checkpoint continues the exact same computation.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import json
+import math
+import subprocess
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+
+from marladona.env.soccer import SoccerEnv
+from marladona.policy.gee import ActorCritic
+from marladona.train import checkpoint as ckpt_lib
+from marladona.train import ppo
+from marladona.train.adversary import get_adversary
+from marladona.train.config import TrainConfig, config_from_dict, config_to_dict
+
+RESUME_MUTABLE = ("iterations", "checkpoint_every", "keep_checkpoints", "progress", "resume", "run_dir")
+"""TrainConfig fields that may differ between a run and its resumption (they do not change the computation)."""
+
+Hook = Callable[[Path, int, Any, dict], None]
+
+WINDOW_ITERATIONS = 20
+"""The progress bar's win / draw / loss counts cover the games finished in this many last iterations."""
+
+
+# ---------------------------------------------------------------------------------------------------------
+def git_info() -> dict[str, Any]:
+    """Commit and dirtiness of the source tree this package runs from (``None`` values outside git)."""
+    src = Path(__file__).resolve().parent
+
+    def git(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", *args], cwd=src, capture_output=True, text=True, timeout=10)
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return out.stdout if out.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    diff = git("diff", "HEAD") if commit else None
+    return {"commit": commit.strip() if commit else None, "dirty": bool(diff), "diff": diff or ""}
+
+
+def resolve_config(config: TrainConfig) -> TrainConfig:
+    """For ``config.resume``: the saved config of that run with the mutable fields taken from ``config``.
+    Raises ``ValueError`` naming any other field that differs from the saved run."""
+    if config.resume is None:
+        return config
+    path = Path(config.resume) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"--resume {config.resume}: no config.json there (not a run directory)")
+    saved = config_from_dict(TrainConfig, json.loads(path.read_text()))
+    return merge_resume_config(saved, config)
+
+
+def merge_resume_config(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
+    """``saved`` with the resume-mutable fields of ``given``; other differences are an error."""
+    for field in dataclasses.fields(TrainConfig):
+        if field.name in RESUME_MUTABLE:
+            continue
+        if getattr(saved, field.name) != getattr(given, field.name) and \
+                getattr(given, field.name) != field.default:
+            raise ValueError(f"--resume: TrainConfig.{field.name}={getattr(given, field.name)!r} differs from the "
+                             f"run's {getattr(saved, field.name)!r}; only {', '.join(RESUME_MUTABLE[:4])} may "
+                             "change when resuming")
+    return dataclasses.replace(saved, **{k: getattr(given, k) for k in RESUME_MUTABLE if k != "run_dir"},
+                               run_dir=given.resume)
+
+
+def default_run_dir() -> str:
+    return str(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+
+
+# ---------------------------------------------------------------------------------------------------------
+class Trainer:
+    """Static parts of a run (env, network, adversary, the jitted epoch) built from a :class:`TrainConfig`."""
+
+    def __init__(self, config: TrainConfig):
+        self.config = config
+        self.env = SoccerEnv(config.env)
+        self.env_params = config.env_params
+        self.network = ActorCritic(config.network)
+        self.adversary = get_adversary(config.adversary)
+        self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
+                                                config.minibatch_size)
+
+    def init_state(self) -> ppo.TrainState:
+        """The run's initial state, drawn from ``config.seed``."""
+        return ppo.init_train_state(jax.random.PRNGKey(self.config.seed), self.env, self.env_params,
+                                    self.network, self.config.ppo, self.config.num_envs)
+
+    def state_template(self) -> Any:
+        """Shapes and dtypes of the training state (nothing computed)."""
+        return jax.eval_shape(self.init_state)
+
+
+def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str, float]:
+    """Namespaced per-iteration scalars from the epoch's sums."""
+    m = {k: float(v) for k, v in raw.items()}
+    games, steps = m.pop("games"), m.pop("agent_steps")
+    out: dict[str, float] = {}
+    out["game/games"] = games
+    per_game = lambda x: x / games if games else math.nan
+    for name, key in (("win", "wins"), ("draw", "draws"), ("loss", "losses")):
+        out[f"game/{key}"] = m.pop(key)
+        out[f"game/{name}_rate"] = per_game(out[f"game/{key}"])
+    for key in ("goals_for", "goals_against"):
+        out[f"game/{key}"] = per_game(m.pop(key))
+    out["game/length_s"] = per_game(m.pop("game_steps") * control_dt)
+    out["reward/total"] = m.pop("reward") / max(steps, 1.0)
+    for key in [k for k in m if k.startswith("reward/")]:
+        out[key] = m.pop(key) / max(steps, 1.0)
+    out["train/agent_steps"] = steps
+    out.update(m)  # loss/* and train/*
+    out["perf/iteration_s"] = seconds
+    out["perf/agent_steps_per_s"] = steps / seconds
+    return out
+
+
+class _Progress:
+    """A rich live progress bar, or one plain line per iteration."""
+
+    def __init__(self, enabled: bool, start: int, total: int):
+        self.enabled = enabled
+        self.total = total
+        self.window: collections.deque = collections.deque(maxlen=WINDOW_ITERATIONS)
+        if enabled:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.bar = Progress(TextColumn("[bold]train"), BarColumn(), MofNCompleteColumn(),
+                                TextColumn("{task.fields[rate]}"), TextColumn("{task.fields[games]}"),
+                                TextColumn("ETA"), TimeRemainingColumn())
+            self.task = self.bar.add_task("train", total=total, completed=start, rate="", games="")
+            self.bar.start()
+
+    def update(self, iteration: int, s: dict[str, float]) -> None:
+        self.window.append((s["game/wins"], s["game/draws"], s["game/losses"]))
+        w, d, lo = (sum(x) for x in zip(*self.window, strict=True))
+        n = max(w + d + lo, 1)
+        rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
+        games = f"W/D/L {100 * w / n:.0f}/{100 * d / n:.0f}/{100 * lo / n:.0f} % ({int(n)} games)"
+        if self.enabled:
+            self.bar.update(self.task, completed=iteration, rate=rate, games=games)
+        else:
+            print(f"iteration {iteration}/{self.total}  {rate}  {games}  lr {s['train/learning_rate']:.2e}  "
+                  f"reward {s['reward/total']:+.4f}", flush=True)
+
+    def close(self) -> None:
+        if self.enabled:
+            self.bar.stop()
+
+
+# ---------------------------------------------------------------------------------------------------------
+def _truncate_metrics(path: Path, last_iteration: int) -> None:
+    """Drop lines of iterations after ``last_iteration`` (logged after the checkpoint a resume starts from)."""
+    if not path.is_file():
+        return
+    keep = [line for line in path.read_text().splitlines()
+            if line.strip() and json.loads(line)["train/iteration"] <= last_iteration]
+    ckpt_lib.atomic_write_bytes(path, "".join(line + "\n" for line in keep).encode())
+
+
+def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainState, Path]:
+    """Run (or resume) training as configured; returns the final state and the run directory.
+
+    Each hook is called after every iteration (and its checkpoint) as ``hook(run_dir, iteration, state,
+    scalars)``; benchmarks use it for periodic evaluation.
+    """
+    config = resolve_config(config)
+    run_dir = Path(config.run_dir or default_run_dir())
+    if config.resume is None and ckpt_lib.list_checkpoints(run_dir):
+        raise FileExistsError(f"{run_dir} already holds checkpoints; pass --resume {run_dir} to continue it or "
+                              "choose another --run-dir")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config = dataclasses.replace(config, run_dir=str(run_dir))
+    trainer = Trainer(config)
+
+    if config.resume is not None:
+        state, start = ckpt_lib.load_train_state(run_dir, trainer.state_template())
+        _truncate_metrics(run_dir / "metrics.jsonl", start)
+    else:
+        state, start = trainer.init_state(), 0
+    ckpt_lib.atomic_write_json(run_dir / "config.json", config_to_dict(config))
+    info = git_info()
+    ckpt_lib.atomic_write_json(run_dir / "git.json", {"commit": info["commit"], "dirty": info["dirty"]})
+    if info["diff"]:
+        ckpt_lib.atomic_write_bytes(run_dir / "git.diff", info["diff"].encode())
+
+    from tensorboardX import SummaryWriter
+
+    writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
+    control_dt = trainer.env.control_dt(trainer.env_params)
+    progress = _Progress(config.progress, start, config.iterations)
+    try:
+        with open(run_dir / "metrics.jsonl", "a") as log:
+            for iteration in range(start + 1, config.iterations + 1):
+                t0 = time.perf_counter()
+                state, raw = trainer.train_epoch(state, trainer.env_params)
+                raw = jax.device_get(raw)
+                scalars = _scalars(raw, time.perf_counter() - t0, control_dt)
+                scalars["train/iteration"] = iteration
+                log.write(json.dumps({k: _json_number(v) for k, v in scalars.items()}) + "\n")
+                log.flush()
+                for key, value in scalars.items():
+                    if math.isfinite(value):
+                        writer.add_scalar(key, value, iteration)
+                progress.update(iteration, scalars)
+                if iteration % config.checkpoint_every == 0 or iteration == config.iterations:
+                    save_run_checkpoint(run_dir, config, state, iteration)
+                for hook in hooks:
+                    hook(run_dir, iteration, state, scalars)
+    finally:
+        progress.close()
+        writer.close()
+    return state, run_dir
+
+
+def _json_number(v: float) -> float | None:
+    return v if math.isfinite(v) else None
+
+
+def save_run_checkpoint(run_dir: Path, config: TrainConfig, state: ppo.TrainState, iteration: int) -> Path:
+    """Write ``checkpoints/iter_<N>`` and prune old ones beyond ``config.keep_checkpoints``."""
+    path = ckpt_lib.save_checkpoint(run_dir / ckpt_lib.CHECKPOINT_DIR / ckpt_lib.checkpoint_name(iteration),
+                                    state.params, config, iteration, train_state=state)
+    if config.keep_checkpoints:
+        import shutil
+
+        for old in ckpt_lib.list_checkpoints(run_dir)[:-config.keep_checkpoints]:
+            shutil.rmtree(old, ignore_errors=True)
+    return path
+
+
+def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
+    """The parsed ``metrics.jsonl`` of a run."""
+    path = Path(run_dir) / "metrics.jsonl"
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+

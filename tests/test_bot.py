@@ -1,0 +1,182 @@
+"""The heuristic bot: a pure policy on observations that scores against a static team."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import marladona
+from marladona.env import physics
+from marladona.policy.bot import BotParams, bot_policy, disc_to_square
+
+DT_CONTROL = 0.08
+
+
+def _env(m: int, **cfg) -> tuple[marladona.SoccerEnv, marladona.EnvParams]:
+    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=m, **cfg))
+    return env, env.default_params.replace(team_size_min=m, team_size_max=m)
+
+
+def _kick_world(action: np.ndarray, yaw: float, params: marladona.EnvParams) -> np.ndarray:
+    """The world-frame ball velocity the environment commands for a kick action (its remap and scales)."""
+    kx, ky = physics.disc_remap(jnp.float32(action[3]), jnp.float32(action[4]))
+    kx, ky = float(kx) * params.kick_speed_forward, float(ky) * params.kick_speed_lateral
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * kx - s * ky, s * kx + c * ky])
+
+
+def test_disc_to_square_inverts_the_environment_remap():
+    r = np.linspace(0.0, 1.0, 11)
+    a = np.linspace(-np.pi, np.pi, 37)
+    u = jnp.asarray((r[:, None] * np.cos(a)[None]).ravel(), jnp.float32)
+    v = jnp.asarray((r[:, None] * np.sin(a)[None]).ravel(), jnp.float32)
+    x, y = disc_to_square(u, v)
+    assert float(jnp.max(jnp.abs(x))) <= 1.0 and float(jnp.max(jnp.abs(y))) <= 1.0
+    u2, v2 = physics.disc_remap(x, y)
+    np.testing.assert_allclose(np.asarray(u2), np.asarray(u), atol=2e-3)
+    np.testing.assert_allclose(np.asarray(v2), np.asarray(v), atol=2e-3)
+
+
+@pytest.mark.parametrize("m", [1, 11])
+def test_actions_in_range_and_finite_for_every_team_size(m):
+    env, params = _env(m)
+    bp = BotParams.from_env(params)
+    # m = 11: one game per blue team size 1..11 (red 11..1), so inactive slots and every size are covered.
+    sizes = np.array([[k, m + 1 - k] for k in range(1, m + 1)], np.int32)
+    keys = jax.random.split(jax.random.key(m), len(sizes))
+    state, obs = jax.jit(env.reset)(keys, params, team_size=sizes)
+    act = jax.jit(bot_policy)(obs.actor, bp)
+    assert act.shape == (len(sizes), env.num_agents, 5)
+    a = np.asarray(act)
+    assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
+    active = np.asarray(state.active)
+    np.testing.assert_array_equal(a[~active], 0.0)   # inactive slots do nothing
+    assert np.all(np.abs(a[active]).max(-1) > 0.05)    # every active one acts
+    # Degenerate observations (everything on one point, huge velocities) stay finite too.
+    worst = obs.actor.replace(local=obs.actor.local.at[..., :11].set(0.0).at[..., 9:11].set(1e3),
+                              mates=jnp.zeros_like(obs.actor.mates), opps=jnp.zeros_like(obs.actor.opps))
+    assert np.all(np.isfinite(np.asarray(jax.jit(bot_policy)(worst, bp))))
+
+
+def _rollout(env, params, state, seconds: float, policy, obs_kind: str = "actor"):
+    """Play ``seconds`` from ``state`` with ``policy(agent_obs) -> actions``, as one XLA scan."""
+    keys = jax.random.split(jax.random.key(0), state.batch_size)
+
+    @jax.jit
+    def run(state):
+        def body(carry, _):
+            state, obs = carry
+            state, obs, *_ = env.step(keys, state, policy(getattr(obs, obs_kind)), params)
+            return (state, obs), None
+
+        (state, _), _ = jax.lax.scan(body, (state, env.observe(keys, state, params)), None,
+                                     length=int(round(seconds / DT_CONTROL)))
+        return state
+
+    return run(state)
+
+
+def _lone_attacker_state(env, params, pose, ball):
+    a = env.num_agents
+    poses = np.zeros((1, a, 3), np.float32)
+    poses[0, 0] = pose
+    poses[0, a // 2] = (2.3, 1.5, 0.0)                 # a static opponent out of the way
+    return env.make_state(poses, np.array([ball], np.float32), np.array([[1, 1]]), field_level=3,
+                          params=params)
+
+
+def test_attacker_runs_to_the_ball_and_faces_it():
+    env, params = _env(1)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
+    bp = BotParams.from_env(params)
+    state = _lone_attacker_state(env, params, (-1.0, -0.5, np.pi / 2), (0.2, 0.4))
+    d0 = float(jnp.linalg.norm(state.pose[0, 0, :2] - state.ball_pos[0]))
+    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(o, bp).at[:, 1:].set(0.0))
+    rel = np.asarray(state.ball_pos[0] - state.pose[0, 0, :2])
+    bearing = np.arctan2(rel[1], rel[0]) - float(state.pose[0, 0, 2])
+    assert np.linalg.norm(rel) < d0 - 0.4              # ~0.3 m/s toward the ball for 2 s
+    assert abs(np.arctan2(np.sin(bearing), np.cos(bearing))) < 0.3
+
+
+def test_attacker_kicks_toward_the_goal_mouth():
+    env, params = _env(1)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
+    bp = BotParams.from_env(params)
+    hl, ghw = 2.7, 0.48                                 # field level 3
+    observe, step = jax.jit(env.observe), jax.jit(env.step)
+    for yaw in (0.0, 0.4, -0.4):
+        # The ball in the kickable area just in front of the agent.
+        pose = (1.0, 0.6, yaw)
+        ball = (1.0 + 0.17 * np.cos(yaw), 0.6 + 0.17 * np.sin(yaw))
+        state = _lone_attacker_state(env, params, pose, ball)
+        keys = jax.random.split(jax.random.key(1), 1)
+        act = np.asarray(bot_policy(observe(keys, state, params).actor, bp))[0, 0]
+        v = _kick_world(act, yaw, params)
+        assert np.linalg.norm(v) > 0.45                 # a full-strength kick
+        t = (hl - ball[0]) / v[0]
+        assert v[0] > 0 and abs(ball[1] + t * v[1]) < ghw
+        # After one control step the ball rolls toward the goal mouth.
+        state, *_ = step(keys, state, jnp.asarray(act)[None, None].repeat(2, 1).at[:, 1].set(0.0), params)
+        bv = np.asarray(state.ball_vel[0])
+        bp_ = np.asarray(state.ball_pos[0])
+        assert bv[0] > 0.2 and abs(bp_[1] + (hl - bp_[0]) / bv[0] * bv[1]) < ghw
+
+
+def test_roles_follow_positions_not_slots():
+    """Permuting blue's slots permutes the actions: roles come from the observation, not the slot index."""
+    env, params = _env(3)
+    bp = BotParams.from_env(params)
+    blue = np.array([[-2.3, 0.1, 0.0], [0.3, 0.2, 2.0], [-0.8, -1.0, -1.0]], np.float32)
+    red = np.array([[2.2, 0.0, np.pi], [1.0, 0.9, 3.0], [0.9, -0.8, 2.5]], np.float32)
+    ball = np.array([[0.5, 0.3]], np.float32)
+    keys = jax.random.split(jax.random.key(2), 1)
+    acts = []
+    perm = np.array([2, 0, 1])
+    for order in (np.arange(3), perm):
+        pose = np.concatenate([blue[order], red])[None]
+        state = env.make_state(pose, ball, np.array([[3, 3]]), field_level=3, params=params)
+        acts.append(np.asarray(bot_policy(env.observe(keys, state, params).critic, bp))[0])
+    np.testing.assert_allclose(acts[1][:3], acts[0][:3][perm], atol=1e-5)
+    # The keeper (slot 0 here: closest to its own goal) stays home; the attacker (slot 1) goes for the ball.
+    state = env.make_state(np.concatenate([blue, red])[None], ball, np.array([[3, 3]]), field_level=3,
+                           params=params)
+    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(o, bp).at[:, 3:].set(0.0), "critic")
+    pose = np.asarray(state.pose[0])
+    assert pose[0, 0] < -2.0 and abs(pose[0, 1]) < 0.5                   # keeper in front of its goal
+    assert np.linalg.norm(pose[1, :2] - np.asarray(state.ball_pos[0])) < 0.35
+    assert -2.0 < pose[2, 0] < pose[1, 0]                                 # defender between ball and goal
+
+
+def _play_vs_static(m: int, games: int, seed: int):
+    """Bot (blue) against a team that never moves; returns blue and red goals per game (first goal only)."""
+    env, params = _env(m)
+    bp = BotParams.from_env(params)
+    keys = jax.random.split(jax.random.key(seed), games)
+    state, obs = env.reset(keys, params)
+
+    @jax.jit
+    def run(state, obs, keys):
+        def body(carry, _):
+            state, obs, key, score, ended = carry
+            k = jax.vmap(jax.random.split)(key)
+            act = bot_policy(obs.actor, bp).at[:, m:].set(0.0)
+            state, obs, _, term, trunc, info = env.step(k[:, 0], state, act, params)
+            score = score + jnp.where(ended[:, None], 0, info["events"]["goal"])
+            return (state, obs, k[:, 1], score, ended | term | trunc), None
+
+        init = (state, obs, keys, jnp.zeros((games, 2), jnp.int32), jnp.zeros((games,), bool))
+        (_, _, _, score, _), _ = jax.lax.scan(body, init, None, length=env.max_steps(params))
+        return score
+
+    return np.asarray(run(state, obs, keys))
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_bot_scores_against_a_static_team(m):
+    """Within one 30 s game (all field levels, ball around the centre) the bot scores in at least 14 of 16
+    games and never scores an own goal (measured: 16 of 16)."""
+    score = _play_vs_static(m, games=16, seed=10 + m)
+    assert score[:, 1].sum() == 0
+    assert score[:, 0].sum() >= 14

@@ -1,0 +1,240 @@
+"""GAE and the PPO loss against hand-computed numbers; the learning-rate rule; minibatch partition, chunked
+gradients and masking of the update."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from obs_factory import synthetic_obs
+from scipy import integrate, stats
+
+from marladona.policy.distribution import Beta
+from marladona.policy.gee import ActorCritic
+from marladona.train import ppo
+from marladona.train.config import PPOConfig
+
+# ---------------------------------------------------------------------------------------------------------
+# GAE: one game, three steps, gamma 0.9, lambda 0.8. value[2] = 7 is the value of a freshly reset state, so a
+# wrong bootstrap across a reset shows up in the numbers.
+R = np.array([1.0, 2.0, 3.0])
+V = np.array([0.5, 1.0, 7.0])
+V_NEXT = np.array([1.0, 1.5, 2.0])  # V(final_obs): the state each step led to, before any reset
+
+
+def _gae(terminated, truncated):
+    adv, ret = ppo.compute_gae(jnp.asarray(R), jnp.asarray(V), jnp.asarray(V_NEXT),
+                               jnp.asarray(terminated), jnp.asarray(truncated), 0.9, 0.8)
+    return np.asarray(adv), np.asarray(ret)
+
+
+def test_gae_without_reset():
+    # delta = r + 0.9 V_next - V = [1.4, 2.35, -2.2]; A2 = -2.2, A1 = 2.35 + 0.72 A2, A0 = 1.4 + 0.72 A1
+    adv, ret = _gae([False, False, False], [False, False, False])
+    np.testing.assert_allclose(adv, [1.95152, 0.766, -2.2], rtol=1e-6)
+    np.testing.assert_allclose(ret, adv + V, rtol=1e-6)
+
+
+def test_gae_termination_does_not_bootstrap():
+    # goal at t=1: delta1 = 2 - 1 = 1 (no 0.9 * 1.5), nothing flows back from t=2
+    adv, _ = _gae([False, True, False], [False, False, False])
+    np.testing.assert_allclose(adv, [2.12, 1.0, -2.2], rtol=1e-6)
+
+
+def test_gae_truncation_bootstraps_from_final_obs():
+    # time limit at t=1: delta1 = 2 + 0.9 * 1.5 - 1 = 2.35 (bootstrapped), nothing flows back from t=2
+    adv, _ = _gae([False, False, False], [False, True, False])
+    np.testing.assert_allclose(adv, [3.092, 2.35, -2.2], rtol=1e-6)
+
+
+def test_gae_broadcasts_done_over_agents():
+    rew = jnp.stack([jnp.asarray(R), 2 * jnp.asarray(R)], axis=-1)[:, None, :]  # [T, B=1, M=2]
+    val = jnp.stack([jnp.asarray(V)] * 2, -1)[:, None, :]
+    nxt = jnp.stack([jnp.asarray(V_NEXT)] * 2, -1)[:, None, :]
+    term = jnp.asarray([False, True, False])[:, None, None]
+    adv, _ = ppo.compute_gae(rew, val, nxt, term, jnp.zeros_like(term), 0.9, 0.8)
+    np.testing.assert_allclose(np.asarray(adv[:, 0, 0]), [2.12, 1.0, -2.2], rtol=1e-6)
+    assert float(adv[1, 0, 1]) == pytest.approx(4.0 - 1.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# PPO loss with a fake network whose outputs are read from the observation, so every number is known.
+class FakeNetwork:
+    """distribution: Beta(obs["alpha"] * params["a"], obs["beta"]); value: obs * params["v"]."""
+
+    def distribution(self, params, obs):
+        return Beta(obs["alpha"] * params["a"], obs["beta"])
+
+    def value(self, params, obs):
+        return obs * params["v"]
+
+
+def _loss_batch():
+    alpha = np.array([[2.0], [1.5], [3.0]])
+    beta = np.array([[3.0], [1.2], [1.0]])
+    action = np.array([[0.2], [-0.4], [0.9]])
+    new_logp = np.array([_scipy_beta(a[0], b[0]).logpdf(x[0]) for a, b, x in zip(alpha, beta, action, strict=True)])
+    ratio = np.array([1.5, 0.5, 1.0])
+    old_alpha, old_beta = np.array([[2.5], [1.5], [3.0]]), np.array([[3.0], [2.0], [1.0]])
+    batch = ppo.Batch(
+        actor_obs={"alpha": jnp.asarray(alpha), "beta": jnp.asarray(beta)},
+        critic_obs=jnp.asarray([2.0, 0.0, 99.0]),  # V = 2, 0 (and garbage for the inactive third sample)
+        action=jnp.asarray(action), log_prob=jnp.asarray(new_logp - np.log(ratio)),
+        alpha=jnp.asarray(old_alpha), beta=jnp.asarray(old_beta), value=jnp.asarray([1.5, 0.1, -50.0]),
+        advantage=jnp.asarray([1.0, 2.0, 100.0]), returns=jnp.asarray([3.0, -1.0, 1e3]),
+        mask=jnp.asarray([1.0, 1.0, 0.0]))
+    return batch, alpha, beta, old_alpha, old_beta
+
+
+def _scipy_beta(a, b):
+    return stats.beta(a, b, loc=-1.0, scale=2.0)
+
+
+def test_ppo_loss_hand_computed():
+    batch, alpha, beta, old_alpha, old_beta = _loss_batch()
+    config = PPOConfig()
+    loss, aux = ppo.ppo_loss({"a": jnp.asarray(1.0), "v": jnp.asarray(1.0)}, batch, network=FakeNetwork(),
+                             config=config)
+    # surrogate: sample 0: ratio 1.5, A=1 -> max(-1.5, -1.2) = -1.2 (clipped); sample 1: ratio 0.5, A=2 ->
+    # max(-1.0, -1.6) = -1.0; mean -1.1.
+    assert float(aux["surrogate"]) == pytest.approx(-1.1, rel=1e-5)
+    # value: sample 0: V=2, V_old=1.5, R=3: max((2-3)^2, (1.7-3)^2) = 1.69; sample 1: V=0, V_old=0.1, R=-1:
+    # max(1, (0-(-1))^2) = 1; mean 1.345.
+    assert float(aux["value"]) == pytest.approx(1.345, rel=1e-5)
+    entropy = np.mean([_scipy_beta(alpha[i, 0], beta[i, 0]).entropy() for i in range(2)])
+    assert float(aux["entropy"]) == pytest.approx(entropy, rel=1e-4)
+    assert float(loss) == pytest.approx(-1.1 + 1.345 - 0.003 * entropy, rel=1e-5)
+    assert float(aux["clip_fraction"]) == pytest.approx(1.0)  # both |ratio - 1| > 0.2
+
+    def kl(i):
+        p, q = _scipy_beta(old_alpha[i, 0], old_beta[i, 0]), _scipy_beta(alpha[i, 0], beta[i, 0])
+        return integrate.quad(lambda x: p.pdf(x) * (p.logpdf(x) - q.logpdf(x)), -1, 1)[0]
+
+    assert float(aux["kl"]) == pytest.approx(np.mean([kl(0), kl(1)]), rel=1e-4)
+
+
+def test_ppo_loss_unclipped_value_and_gradient_mask():
+    batch, *_ = _loss_batch()
+    config = PPOConfig(clip_value_loss=False)
+    params = {"a": jnp.asarray(1.0), "v": jnp.asarray(1.0)}
+    _, aux = ppo.ppo_loss(params, batch, network=FakeNetwork(), config=config)
+    assert float(aux["value"]) == pytest.approx((1.0 + 1.0) / 2, rel=1e-5)
+    # The inactive sample (weight 0, huge advantage / return) has no influence on loss or gradient.
+    grad = jax.grad(lambda p, b: ppo.ppo_loss(p, b, network=FakeNetwork(), config=config)[0])
+    other = batch.replace(advantage=batch.advantage.at[2].set(-1e4), returns=batch.returns.at[2].set(-1e4))
+    g1, g2 = grad(params, batch), grad(params, other)
+    for k in params:
+        assert float(g1[k]) == pytest.approx(float(g2[k]), rel=1e-6)
+    assert float(g1["v"]) != 0.0
+
+
+def test_adaptive_learning_rate_rule():
+    c = PPOConfig()
+    lr = jnp.asarray(1e-3)
+    assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.03), c)) == pytest.approx(1e-3 / 1.5)
+    assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.001), c)) == pytest.approx(1.5e-3)
+    assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.01), c)) == pytest.approx(1e-3)
+    assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.0), c)) == pytest.approx(1e-3)  # KL 0: unchanged
+    assert float(ppo.adapt_learning_rate(jnp.asarray(1e-5), jnp.asarray(1.0), c)) == pytest.approx(1e-5)
+    assert float(ppo.adapt_learning_rate(jnp.asarray(1e-2), jnp.asarray(1e-4), c)) == pytest.approx(1e-2)
+    fixed = PPOConfig(lr_schedule="fixed")
+    assert float(ppo.adapt_learning_rate(lr, jnp.asarray(1.0), fixed)) == pytest.approx(1e-3)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The update on the real network.
+def _real_batch(size, p_active=0.6, seed=0):
+    net = ActorCritic()
+    obs = synthetic_obs(jax.random.PRNGKey(seed), (size,))
+    params = net.init(jax.random.PRNGKey(seed + 1), obs)
+    dist = net.distribution(params, obs)
+    action = dist.sample(jax.random.PRNGKey(seed + 2))
+    mask = jax.random.bernoulli(jax.random.PRNGKey(seed + 3), p_active, (size,)).astype(jnp.float32)
+    batch = ppo.Batch(actor_obs=obs, critic_obs=obs, action=action, log_prob=dist.log_prob_sum(action),
+                      alpha=dist.alpha, beta=dist.beta, value=net.value(params, obs),
+                      advantage=jax.random.normal(jax.random.PRNGKey(seed + 4), (size,)) * mask,
+                      returns=jax.random.normal(jax.random.PRNGKey(seed + 5), (size,)), mask=mask)
+    return net, params, batch
+
+
+def test_chunked_gradient_equals_single_pass():
+    net, params, batch = _real_batch(256)
+    config = PPOConfig()
+    opt = ppo.make_optimizer(config)
+    step = functools.partial(ppo.update_minibatch, network=net, optimizer=opt, config=config)
+    one = step(params, opt.init(params), jnp.asarray(1e-3), batch)
+    chunked = step(params, opt.init(params), jnp.asarray(1e-3), batch, chunk_rows=64)
+    for a, b in zip(jax.tree.leaves(one[0]), jax.tree.leaves(chunked[0]), strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-6)  # Adam: step ~ lr
+    for k in ("surrogate", "value", "entropy", "kl", "grad_norm"):
+        assert float(one[3][k]) == pytest.approx(float(chunked[3][k]), rel=1e-4, abs=1e-7)
+    with pytest.raises(ValueError, match="chunk_rows"):
+        step(params, opt.init(params), jnp.asarray(1e-3), batch, chunk_rows=100)
+
+
+@pytest.mark.parametrize("minibatch_size", [None, 40])
+def test_update_epoch_uses_every_active_sample_once(minibatch_size):
+    net, params, batch = _real_batch(200)
+    config = PPOConfig(num_minibatches=4, gradient_chunk=16)
+    opt = ppo.make_optimizer(config)
+    new_params, _, _, aux = ppo.update_epoch(jax.random.PRNGKey(7), params, opt.init(params), jnp.asarray(1e-3),
+                                             batch, network=net, optimizer=opt, config=config,
+                                             minibatch_size=minibatch_size)
+    n_active = float(jnp.sum(batch.mask))
+    assert float(aux["samples"]) == n_active  # the minibatches' weights add up to the active samples
+    expected_minibatches = 4 if minibatch_size is None else max(4, int(np.ceil(n_active / minibatch_size)))
+    assert float(aux["minibatches"]) == expected_minibatches
+    changed = [not np.allclose(a, b) for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(new_params),
+                                                     strict=True)]
+    assert any(changed)
+
+
+def test_inactive_samples_do_not_change_the_update():
+    net, params, batch = _real_batch(128)
+    config = PPOConfig()
+    opt = ppo.make_optimizer(config)
+    inactive = batch.mask == 0
+    garbage = batch.replace(
+        returns=jnp.where(inactive, 1e3, batch.returns), value=jnp.where(inactive, -1e3, batch.value),
+        log_prob=jnp.where(inactive, 50.0, batch.log_prob))
+    step = functools.partial(ppo.update_minibatch, network=net, optimizer=opt, config=config)
+    a = step(params, opt.init(params), jnp.asarray(1e-3), batch)[0]
+    b = step(params, opt.init(params), jnp.asarray(1e-3), garbage)[0]
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-8)
+
+
+def test_mirror_augmentation_doubles_the_batch_and_keeps_kl_on_the_original():
+    net, params, batch = _real_batch(64, p_active=1.0)
+    mirrored = ppo.mirror_batch(batch)
+    assert mirrored.mask.shape[0] == 128
+    np.testing.assert_allclose(np.asarray(mirrored.action[64:, 1]), -np.asarray(batch.action[:, 1]))
+    np.testing.assert_allclose(np.asarray(mirrored.log_prob[64:]), np.asarray(batch.log_prob))
+    config = PPOConfig(mirror_augmentation=True)
+    opt = ppo.make_optimizer(config)
+    _, _, _, aux = ppo.update_minibatch(params, opt.init(params), jnp.asarray(1e-3), batch, network=net,
+                                        optimizer=opt, config=config)
+    # Parameters equal the rollout's: the KL over the original half is 0, the mirrored half's is not.
+    assert float(aux["kl"]) == pytest.approx(0.0, abs=1e-6)
+    assert float(aux["samples"]) == 64.0
+
+
+def test_make_batch_normalises_over_active_samples_only():
+    t, b, m = 4, 3, 2
+    key = jax.random.PRNGKey(0)
+    mask = jax.random.bernoulli(key, 0.5, (t, b, m)).at[0, 0, 0].set(True)
+    obs = synthetic_obs(key, (t, b, m))
+    z = jnp.zeros((t, b, m))
+    tr = ppo.Transitions(actor_obs=obs, critic_obs=obs, action=jnp.zeros((t, b, m, 5)), log_prob=z,
+                         alpha=jnp.ones((t, b, m, 5)), beta=jnp.ones((t, b, m, 5)), value=z, next_value=z,
+                         reward=jax.random.normal(key, (t, b, m)) + 5.0 * ~mask,
+                         terminated=jnp.zeros((t, b), bool), truncated=jnp.zeros((t, b), bool), mask=mask)
+    batch = ppo.make_batch(tr, PPOConfig())
+    w = np.asarray(batch.mask)
+    adv = np.asarray(batch.advantage)[w > 0]
+    assert batch.mask.shape == (t * b * m,) and batch.actor_obs.mates.shape == (t * b * m, 3, 8)
+    assert abs(adv.mean()) < 1e-5 and abs(adv.std() - 1.0) < 1e-3
+    assert np.all(np.asarray(batch.advantage)[w == 0] == 0.0)

@@ -1,0 +1,46 @@
+"""Real HELIOS players (helios-base on librcsc) play a 3v3 game on our server against our bot.
+
+Runs only where ``MARLADONA_HELIOS_DIR`` points at a built helios-base directory holding ``start.sh`` and
+``sample_player`` (e.g. ``helios-base/build/bin``); skipped otherwise. Optional:
+``MARLADONA_HELIOS_HALF_TIME`` (seconds per half, default 15).
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+import pytest
+
+HELIOS_DIR = os.environ.get("MARLADONA_HELIOS_DIR", "")
+
+pytestmark = pytest.mark.skipif(
+    not (
+        HELIOS_DIR
+        and (pathlib.Path(HELIOS_DIR) / "start.sh").is_file()
+        and (pathlib.Path(HELIOS_DIR) / "sample_player").is_file()
+    ),
+    reason="set MARLADONA_HELIOS_DIR to a built helios-base directory with start.sh and sample_player",
+)
+
+
+def test_helios_plays_a_full_3v3_game(tmp_path):
+    from marladona.sim2d.evaluate import run_sim2d_games
+
+    half = float(os.environ.get("MARLADONA_HELIOS_HALF_TIME", "15"))
+    cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS"
+    cmd += " -n {team_size}"
+    r = run_sim2d_games(
+        cmd, games=1, team_size=3, half_time_s=half, log_dir=str(tmp_path), game_timeout_s=900
+    )
+    g = r["per_game"][0]
+    log = pathlib.Path(g["client_log"]).read_text(errors="replace")
+    print(g["teams"], g["score"], "cycles/s", g["cycles_per_s"], "warnings", r["client_warnings"])
+    assert not g.get("timed_out")
+    assert g["teams"]["l"] == "HELIOS"
+    assert log.count("init ok.") == 3  # every HELIOS player was accepted
+    assert g["duration_cycles"] == round(2 * half * 10)  # the game ran to time over
+    assert g["red"]["ownership"] > 0.05  # HELIOS found and played the ball
+    assert r["win"] + r["draw"] + r["loss"] == 1
+    # no protocol complaint of librcsc: unknown parameters, view mismatch, lost commands, parse errors
+    assert r["client_warnings"] == []

@@ -1,0 +1,188 @@
+"""Synch mode for a whole game with several clients, real-time mode, the referee's play modes and the CLI."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+
+import pytest
+from test_sim2d_client import Client, last, pairs, running_server, sx
+
+from marladona.sim2d import server as server_mod
+from marladona.sim2d.referee import Referee, RefereeConfig
+
+
+def test_synch_mode_full_game_with_six_players():
+    """3v3 of Sim2D clients (blue played by a second Sim2D team), 2 halves of 10 s = 200 cycles."""
+    with running_server(team_size=3, blue="sim2d", half_time_s=10.0, kick_off_wait=2) as st:
+        clients = []
+        for team in ("Left", "Right"):
+            for i in range(3):
+                c = Client(st.port)
+                c.init(team, 18, goalie=(i == 0))
+                c.drain(0.05)
+                c.send(f"(move {-10 - 5 * i} {3 * i})")
+                clients.append(c)
+        times, order_ok = [], True
+        modes = []
+        for _ in range(400):
+            cycle = [c.think("(dash 30)(turn 5)") for c in clients]
+            msgs = cycle[0]
+            sb = last(msgs, "(sense_body")
+            if sb is None:
+                break
+            # sense_body comes before think, see (if any) after sense_body
+            heads = [m.split(" ")[0] for m in msgs]
+            order_ok &= heads.index("(sense_body") < len(heads) and heads[-1] == "(think)"
+            times.append(int(sx(sb)[1]))
+            modes += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            if "time_up" in modes:
+                break
+        assert order_ok
+        assert modes[:1] == ["kick_off_l"] and "half_time" in modes and "kick_off_r" in modes
+        assert modes[-1] == "time_up"
+        assert max(times) == 200
+        # one cycle per step, never back
+        assert all(b - a in (0, 1) for a, b in zip(times, times[1:], strict=False))
+        sb = pairs(sx(last(clients[1].inbox, "(sense_body")))
+        assert int(sb["dash"]) >= 200  # every cycle's dash executed
+        for c in clients:
+            c.close()
+        st.thread.join(20)
+        assert st.result is not None and st.result["duration_cycles"] == 200
+        assert st.result["score"] == {"l": 0, "r": 0}
+
+
+def test_real_time_mode_steps_every_100_ms():
+    with running_server(team_size=1, synch=False, kick_off_wait=1) as st:
+        c = Client(st.port)
+        c.init("RT", 18)
+        stamps = []
+        for _ in range(200):
+            m = c.recv(2.0)
+            if m.startswith("(sense_body"):
+                stamps.append(time.monotonic())
+                c.send("(turn 10)")
+            if len(stamps) >= 8:
+                break
+        gaps = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+        assert all(m != "(think)" for m in c.inbox)
+        assert 0.07 < sum(gaps) / len(gaps) < 0.2
+        sb = pairs(sx(last(c.inbox, "(sense_body")))
+        assert int(sb["turn"]) >= 5  # commands arrive between steps and are executed
+        c.close()
+
+
+def test_referee_goal_out_and_restart():
+    ref = Referee(RefereeConfig(half_time_cycles=100, goal_wait=3, kick_off_wait=1, drop_ball_cycles=4))
+    ref.end_cycle(True, True, 0)
+    assert ref.mode == "kick_off_l" and ref.announcements == ["kick_off_l"]
+    ref.ball_played()
+    assert ref.mode == "play_on"
+    ref.goal("l")
+    assert ref.mode == "goal_l" and ref.score == {"l": 1, "r": 0} and ref.announcements[-1] == "goal_l_1"
+    t = ref.time
+    for _ in range(3):
+        ref.end_cycle(True, True, 0)
+    assert ref.mode == "kick_off_r" and ref.time == t  # the clock stood still after the goal
+    ref.ball_played()
+    ref.ball_out("corner_kick", "l")
+    assert ref.mode == "corner_kick_l" and ref.set_play_side() == "l"
+    for _ in range(4):
+        ref.end_cycle(True, True, 0)
+    assert ref.mode == "play_on" and "drop_ball" in ref.announcements
+    ref.goalie_catch("r")
+    assert ref.mode == "free_kick_r" and ref.announcements[-2] == "goalie_catch_ball_r"
+    assert not ref.kick_allowed("l") or ref.mode != "goal_l"
+
+
+def _kinematic_goal_game():
+    """A Sim2D player dribbles into the right goal (kinematic world): goal_l, then kick_off_r."""
+    with running_server(team_size=1, kick_off_wait=5, goal_wait=3) as st:
+        c = Client(st.port)
+        c.init("Scorer", 18)
+        c.think("(move -3.2 0)")
+        modes = []
+        for _ in range(200):
+            msgs = c.think("(kick 100 0)")
+            modes += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            if "kick_off_r" in modes:
+                break
+        c.close()
+        return modes
+
+
+def test_goal_is_announced_and_play_restarts():
+    modes = _kinematic_goal_game()
+    assert modes[:2] == ["kick_off_l", "play_on"]
+    assert modes[-2:] == ["goal_l_1", "kick_off_r"]
+
+
+def test_cli_rejects_bad_values_with_the_range(capsys):
+    for argv, words in (
+        (["--team-size", "0"], ["--team-size", "0", "[1, 11]"]),
+        (["--port", "70000"], ["--port", "70000", "65535"]),
+        (["--half-time", "-1"], ["--half-time", "-1"]),
+        (["--blue", "no/such/checkpoint"], ["--blue", "no/such/checkpoint", "bot"]),
+    ):
+        with pytest.raises(SystemExit) as e:
+            server_mod.main(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        for w in words:
+            assert w in err, (argv, err)
+
+
+def test_cli_help_documents_every_option():
+    text = server_mod.build_parser().format_help()
+    for action in server_mod.build_parser()._actions:
+        for opt in action.option_strings:
+            assert opt in text
+        assert action.help, action.option_strings
+
+
+def test_cli_serves_a_game_and_prints_the_summary():
+    cmd = [
+        sys.executable,
+        "-m",
+        "marladona.sim2d.server",
+        "--world",
+        "kinematic",
+        "--port",
+        "0",
+        "--coach-port",
+        "0",
+        "--synch",
+        "--blue",
+        "idle",
+        "--team-size",
+        "1",
+        "--half-time",
+        "1",
+        "--kick-off-wait",
+        "1",
+        "--no-noise",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = proc.stdout.readline()
+        m = re.search(r"players on 127\.0\.0\.1:(\d+)", first)
+        assert m, first
+        c = Client(int(m.group(1)))
+        assert c.init("Cli", 18) == "(init l 1 before_kick_off)"
+        for _ in range(100):
+            try:
+                c.think("(dash 50)", timeout=3)
+            except AssertionError:
+                break
+        out, _ = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    lines = out.strip().splitlines()
+    assert lines[-2] == "result: Cli 0 - 0 MARLadona"
+    summary = json.loads(lines[-1])
+    assert summary["duration_cycles"] == 20 and summary["outcome_blue"] == "draw"
+    c.close()

@@ -1,0 +1,208 @@
+"""Training runs end to end: exact resume, determinism, checkpoints, logged game outcomes, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import marladona
+from marladona import cli
+from marladona.config import EnvConfig
+from marladona.env.params import EnvParams
+from marladona.policy.gee import ActorCritic
+from marladona.train import checkpoint as ckpt_lib
+from marladona.train import ppo
+from marladona.train.adversary import get_adversary
+from marladona.train.config import PPOConfig, TrainConfig, config_from_dict, config_to_dict
+from marladona.train.runner import read_metrics, train
+
+TINY = TrainConfig(
+    num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3,
+    env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_min=1, team_size_max=2),
+    ppo=PPOConfig(num_steps=8, num_epochs=2, num_minibatches=2, gradient_chunk=32))
+
+
+def _leaves_equal(a, b) -> bool:
+    return all(np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    straight, _ = train(dataclasses.replace(TINY, run_dir=str(root / "straight")))
+    train(dataclasses.replace(TINY, run_dir=str(root / "halves"), iterations=2))
+    resumed, _ = train(dataclasses.replace(TINY, resume=str(root / "halves"), iterations=4))
+    return root, straight, resumed
+
+
+def test_resume_continues_exactly(runs):
+    root, straight, resumed = runs
+    assert int(straight.iteration) == int(resumed.iteration) == 4
+    assert _leaves_equal(straight.params, resumed.params)
+    assert _leaves_equal(straight.opt_state, resumed.opt_state)
+    assert _leaves_equal(straight.env_state, resumed.env_state)
+    assert _leaves_equal(straight.key, resumed.key)
+    assert float(straight.learning_rate) == float(resumed.learning_rate)
+    a, b = read_metrics(root / "straight"), read_metrics(root / "halves")
+    assert [m["train/iteration"] for m in b] == [1, 2, 3, 4]
+    for ma, mb in zip(a, b, strict=True):
+        for key in ("loss/total", "loss/kl", "train/learning_rate", "game/games", "reward/total"):
+            assert ma[key] == mb[key] or (ma[key] is None and mb[key] is None), key
+
+
+def test_same_seed_same_result_and_different_seed_differs(runs):
+    root, straight, _ = runs
+    again, _ = train(dataclasses.replace(TINY, run_dir=str(root / "again")))
+    assert _leaves_equal(straight.params, again.params)
+    other, _ = train(dataclasses.replace(TINY, run_dir=str(root / "other"), seed=4, iterations=1))
+    first = ckpt_lib.load_checkpoint(root / "straight" / "checkpoints" / "iter_00000002")
+    assert not _leaves_equal(first.params, other.params)
+
+
+def test_run_directory_contents(runs):
+    root, straight, _ = runs
+    run = root / "straight"
+    saved = config_from_dict(TrainConfig, json.loads((run / "config.json").read_text()))
+    assert saved == dataclasses.replace(TINY, run_dir=str(run))
+    assert "commit" in json.loads((run / "git.json").read_text())
+    assert list((run / "tb").glob("events.out.tfevents.*"))
+    names = [p.name for p in ckpt_lib.list_checkpoints(run)]
+    assert names == ["iter_00000002", "iter_00000004"]
+    assert not [p for p in (run / "checkpoints").iterdir() if p.name.startswith(".")]  # no temp leftovers
+    metrics = read_metrics(run)
+    prefixes = ("train/", "loss/", "perf/", "reward/", "game/")
+    assert all(k.startswith(prefixes) for m in metrics for k in m)
+    for term in ("score", "ball_out", "collision", "ball_to_goal", "base_to_ball", "ball_direction"):
+        assert f"reward/{term}" in metrics[0]
+    assert metrics[-1]["perf/agent_steps_per_s"] > 0
+    # The logged per-term rewards add up to the logged total.
+    m = metrics[-1]
+    total = sum(v for k, v in m.items() if k.startswith("reward/") and k != "reward/total")
+    assert math.isclose(total, m["reward/total"], rel_tol=1e-4, abs_tol=1e-6)
+
+
+def test_resume_rejects_a_changed_config(runs):
+    root, _, _ = runs
+    with pytest.raises(ValueError, match="TrainConfig.num_envs"):
+        train(dataclasses.replace(TINY, resume=str(root / "halves"), num_envs=16, iterations=5))
+    with pytest.raises(FileExistsError, match="--resume"):
+        train(dataclasses.replace(TINY, run_dir=str(root / "straight")))
+
+
+def test_checkpoint_round_trip(runs, tmp_path):
+    root, straight, _ = runs
+    path = ckpt_lib.save_checkpoint(tmp_path / "ck", straight.params, TINY, 4)
+    params, config = marladona.load_checkpoint(path)
+    assert config == TINY
+    assert _leaves_equal(params, straight.params)
+    # A run directory resolves to its newest checkpoint.
+    newest = marladona.load_checkpoint(root / "straight")
+    assert _leaves_equal(newest.params, straight.params)
+    # The loaded policy acts: deterministic Beta means in [-1, 1] for every slot.
+    env = marladona.SoccerEnv(TINY.env)
+    _, obs = env.reset(jax.random.split(jax.random.PRNGKey(0), 3), TINY.env_params)
+    act = newest.policy(obs.actor)
+    assert act.shape == (3, env.num_agents, 5) and float(jnp.max(jnp.abs(act))) <= 1.0
+    # Policy-only checkpoints cannot be resumed; a missing path is a clear error.
+    with pytest.raises(FileNotFoundError, match="resumed"):
+        ckpt_lib.load_train_state(path, straight)
+    with pytest.raises(FileNotFoundError, match="checkpoint"):
+        marladona.load_checkpoint(tmp_path / "nothing")
+
+
+def test_config_json_round_trip_and_validation():
+    cfg = dataclasses.replace(TINY, ppo=PPOConfig(learning_rate=3e-4),
+                              env_params=EnvParams(team_size_max=2, field_level_max=1))
+    assert config_from_dict(TrainConfig, json.loads(json.dumps(config_to_dict(cfg)))) == cfg
+    with pytest.raises(ValueError, match="TrainConfig.num_envs"):
+        TrainConfig(num_envs=0)
+    with pytest.raises(ValueError, match="PPOConfig.gamma"):
+        PPOConfig(gamma=1.5)
+    with pytest.raises(ValueError, match="TrainConfig.adversary"):
+        TrainConfig(adversary="nobody")
+    with pytest.raises(ValueError, match="EnvParams.team_size_max"):
+        TrainConfig(env=EnvConfig(max_team_size=2))  # default params draw up to 3 players
+
+
+def test_logged_outcomes_come_from_the_finished_games():
+    """Blue scores in two games and red in two at the first step: the rollout must count 2 wins, 2 losses.
+    (Reading the score after the reset zeroed it, as the public code does, would count 4 draws.)"""
+    config = EnvConfig(max_team_size=1)
+    env = marladona.SoccerEnv(config)
+    params = EnvParams(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0)
+    hl = params.field_lengths[0] / 2
+    pose = jnp.asarray([[[-1.0, 1.0, 0.0], [1.0, 1.0, np.pi]]] * 4)
+    ball = jnp.asarray([[hl - 0.02, 0.0], [hl - 0.02, 0.1], [-hl + 0.02, 0.0], [-hl + 0.02, -0.1]])
+    ball_vel = jnp.asarray([[2.0, 0.0], [2.0, 0.0], [-2.0, 0.0], [-2.0, 0.0]])
+    state = env.make_state(pose, ball, jnp.ones((4, 2), jnp.int32), ball_vel=ball_vel, params=params)
+    obs = env.observe(jax.random.split(jax.random.PRNGKey(0), 4), state, params)
+    net = ActorCritic()
+    net_params = net.init(jax.random.PRNGKey(1), jax.tree.map(lambda x: x[:, :1], obs.actor))
+    static = get_adversary("static")
+    _, _, transitions, stats = ppo.rollout(jax.random.PRNGKey(2), net_params, state, obs, params, env=env,
+                                           network=net, adversary=static, num_steps=3)
+    assert int(jnp.sum(transitions.terminated[0])) == 4  # all four games end with a goal at the first step
+    assert float(stats["wins"]) == 2 and float(stats["losses"]) == 2 and float(stats["draws"]) == 0
+    assert float(stats["goals_for"]) == 2 and float(stats["goals_against"]) == 2
+    assert float(stats["games"]) == int(jnp.sum(transitions.terminated | transitions.truncated))
+    # The goal reward reached the trainee: +w_score * reward_scale for the scorers, minus for the others.
+    goal_reward = params.w_score * params.reward_scale
+    np.testing.assert_allclose(np.sign(np.asarray(transitions.reward[0, :, 0])), [1, 1, -1, -1])
+    assert float(jnp.max(transitions.reward[0])) >= goal_reward - 1.0
+
+
+def test_rollout_counts_match_the_terminal_flags():
+    """Over a longer rollout vs the bot, every finished game is counted exactly once."""
+    config = EnvConfig(max_team_size=1)
+    env = marladona.SoccerEnv(config)
+    params = EnvParams(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0,
+                       episode_length_s=8.0)
+    state, obs = env.reset(jax.random.split(jax.random.PRNGKey(5), 16), params)
+    net = ActorCritic()
+    net_params = net.init(jax.random.PRNGKey(1), jax.tree.map(lambda x: x[:, :1], obs.actor))
+    bot = get_adversary("bot")
+    _, _, tr, stats = jax.jit(ppo.rollout, static_argnames=("env", "network", "adversary", "num_steps"))(
+        jax.random.PRNGKey(2), net_params, state, obs, params, env=env, network=net, adversary=bot,
+        num_steps=120)
+    terminated, truncated = int(jnp.sum(tr.terminated)), int(jnp.sum(tr.truncated))
+    assert truncated > 0  # 8 s games: 100 steps, so every game ended at least once
+    assert float(stats["games"]) == terminated + truncated
+    assert float(stats["wins"] + stats["losses"]) == terminated
+    assert float(stats["draws"]) == truncated
+    assert float(stats["goals_for"] + stats["goals_against"]) == terminated
+
+
+def test_cli_help_documents_every_field(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["train", "--help"])
+    assert exc.value.code == 0
+    text = capsys.readouterr().out
+    for opt in ("--run-dir", "--iterations", "--seed", "--resume", "--num-envs", "--ppo.num-steps",
+                "--ppo.learning-rate", "--network.mlp-hidden", "--env.max-team-size",
+                "--env-params.team-size-max"):
+        assert opt in text, opt
+    # Every field's docstring reaches --help (first words of a few).
+    assert "Parallel games" in text and "Discount factor" in text and "Rows per forward/backward" in text
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["evaluate", "--help"])
+    assert exc.value.code == 0
+    assert "--checkpoint" in capsys.readouterr().out
+    assert cli.main(["frobnicate"]) == 2
+
+
+def test_cli_evaluate_json(runs, capsys):
+    root, _, _ = runs
+    assert cli.main(["evaluate", "--checkpoint", str(root / "straight"), "--opponent", "bot", "--games", "6",
+                     "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["games"] == 6 and line["win"] + line["draw"] + line["loss"] == 6
+    # Deterministic: the same seed gives the same games.
+    assert cli.main(["evaluate", "--checkpoint", str(root / "straight"), "--games", "6", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == line
