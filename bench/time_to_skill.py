@@ -71,6 +71,11 @@ def _saved_config(run_dir: Path) -> TrainConfig:
     return config_from_dict(TrainConfig, json.loads((run_dir / "config.json").read_text()))
 
 
+def _rank(row: dict) -> tuple:
+    """Order of evaluations: more wins, then fewer losses, then later."""
+    return row["win_rate"], -row["loss"], row["iteration"]
+
+
 def export_best(run_dir: Path, export: Path) -> dict:
     """Export the best evaluated checkpoint still on disk (policy only) and return the curve summary."""
     curve = _curve(run_dir)
@@ -78,14 +83,14 @@ def export_best(run_dir: Path, export: Path) -> dict:
     candidates = [row for row in curve if row["iteration"] in on_disk]
     summary: dict = {"evaluations": len(curve)}
     if curve:
-        best = max(curve, key=lambda r: (r["win_rate"], -r["iteration"]))
+        best = max(curve, key=_rank)
         summary.update(best_win_rate=best["win_rate"], best_at_train_s=best["train_s"],
                        best_iteration=best["iteration"])
         reached = [r for r in curve if r["win_rate"] >= 0.8]
         summary["reached_80_at_train_s"] = reached[0]["train_s"] if reached else None
         summary["final_win_rate"] = curve[-1]["win_rate"]
     if candidates:
-        pick = max(candidates, key=lambda r: (r["win_rate"], r["iteration"]))
+        pick = max(candidates, key=_rank)
         params, config = ckpt_lib.load_checkpoint(on_disk[pick["iteration"]])
         ckpt_lib.save_checkpoint(export, params, dataclasses.replace(config, run_dir=None, resume=None),
                                  pick["iteration"])

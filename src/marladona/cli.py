@@ -28,7 +28,7 @@ class EvaluateArgs:
     checkpoint: str
     """Checkpoint directory, or a run directory (its newest checkpoint)."""
     opponent: Literal["bot", "static", "sim2d"] = "bot"
-    """Red team: the heuristic bot, a static team, or an external Sim2D team (needs --team-cmd)."""
+    """Red team: the heuristic bot, a static team, or an external Sim2D team (needs --sim2d-team-cmd)."""
     games: int = 100
     """Number of games."""
     seed: int = 0
@@ -37,7 +37,7 @@ class EvaluateArgs:
     """Field level (default: the highest level of the training configuration)."""
     team_size: int | None = None
     """Players per team (default: the trained maximum team size)."""
-    team_cmd: str = ""
+    sim2d_team_cmd: str = ""
     """--opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
     json: bool = False
     """Print one JSON line {"games": N, "win": ..., "draw": ..., "loss": ...} instead of the table."""
@@ -45,8 +45,8 @@ class EvaluateArgs:
     def __post_init__(self) -> None:
         if self.games < 1:
             raise ValueError(f"EvaluateArgs.games={self.games} is out of range; allowed >= 1")
-        if self.opponent == "sim2d" and not self.team_cmd.strip():
-            raise ValueError("EvaluateArgs.team_cmd is empty; --opponent sim2d needs --team-cmd")
+        if self.opponent == "sim2d" and not self.sim2d_team_cmd.strip():
+            raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; --opponent sim2d needs --sim2d-team-cmd")
 
 
 def _train(argv: list[str]) -> int:
@@ -91,7 +91,7 @@ def _evaluate(argv: list[str]) -> int:
     if args.opponent == "sim2d":
         from marladona.sim2d.evaluate import run_sim2d_games
 
-        result = run_sim2d_games(args.team_cmd, args.games, blue=args.checkpoint,
+        result = run_sim2d_games(args.sim2d_team_cmd, args.games, blue=args.checkpoint,
                                  team_size=args.team_size or 3, seed=args.seed)
     else:
         from marladona.evaluate.games import evaluate_policy

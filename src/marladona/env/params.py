@@ -226,7 +226,8 @@ class EnvParams:
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None, lo_open=True)
         for name in ("force_gain", "torque_gain", "kick_gain", "kick_speed_forward", "kick_speed_lateral",
                      "noise_pos_actor", "noise_vel_actor", "noise_pos_critic", "noise_vel_critic",
-                     "friction_agent_agent", "friction_ball", "friction_static", "contact_slop", "restitution_threshold",
+                     "friction_agent_agent", "friction_ball", "friction_static", "contact_slop",
+                     "restitution_threshold",
                      "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
         for name in ("restitution_agent_agent", "restitution_agent_ball", "restitution_static", "contact_erp"):

@@ -195,7 +195,6 @@ class SoccerEnv:
         Returns ``(state, obs, reward [B, A], terminated [B], truncated [B], info)``; games that ended are reset
         (``info["final_obs"]`` and ``info["episode"]`` describe them before the reset).
         """
-        cfg = self.config
         batch, a = state.batch_size, self.num_agents
         keys = as_keys(keys, batch)
         actions = jnp.asarray(actions, jnp.float32)

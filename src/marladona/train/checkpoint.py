@@ -34,12 +34,23 @@ _POLICY = "policy.msgpack"
 _STATE = "train_state.msgpack"
 
 
+def _umasked(mode: int) -> int:
+    umask = os.umask(0)
+    os.umask(umask)
+    return mode & ~umask
+
+
+_FILE_MODE = _umasked(0o666)
+_DIR_MODE = _umasked(0o777)
+
+
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same directory and ``os.replace``."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, _FILE_MODE)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
@@ -67,12 +78,14 @@ def save_checkpoint(path: str | os.PathLike, params: Any, config: TrainConfig, i
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
+        os.chmod(tmp, _DIR_MODE)
         (tmp / _POLICY).write_bytes(serialization.to_bytes(_to_host(params)))
         if train_state is not None:
             (tmp / _STATE).write_bytes(serialization.to_bytes(_to_host(train_state)))
         meta = {"format": FORMAT_VERSION, "iteration": int(iteration), "config": config_to_dict(config)}
         (tmp / _META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
         for f in tmp.iterdir():
+            os.chmod(f, _FILE_MODE)
             with open(f, "rb") as fh:
                 os.fsync(fh.fileno())
         if path.exists():

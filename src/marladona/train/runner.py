@@ -19,6 +19,7 @@ import dataclasses
 import json
 import math
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -136,10 +137,11 @@ def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str
 
 
 class _Progress:
-    """A rich live progress bar, or one plain line per iteration."""
+    """A rich live progress bar on a terminal, else (or with ``--no-progress``) one plain line per iteration."""
 
-    def __init__(self, enabled: bool, start: int, total: int):
-        self.enabled = enabled
+    def __init__(self, enabled: bool, start: int, total: int, adversary: str):
+        self.enabled = enabled and sys.stdout.isatty()
+        self.adversary = adversary
         self.total = total
         self.window: collections.deque = collections.deque(maxlen=WINDOW_ITERATIONS)
         if enabled:
@@ -154,9 +156,10 @@ class _Progress:
     def update(self, iteration: int, s: dict[str, float]) -> None:
         self.window.append((s["game/wins"], s["game/draws"], s["game/losses"]))
         w, d, lo = (sum(x) for x in zip(*self.window, strict=True))
-        n = max(w + d + lo, 1)
+        n = w + d + lo
         rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
-        games = f"W/D/L {100 * w / n:.0f}/{100 * d / n:.0f}/{100 * lo / n:.0f} % ({int(n)} games)"
+        pct = lambda x: 100 * x / max(n, 1)
+        games = f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}"
         if self.enabled:
             self.bar.update(self.task, completed=iteration, rate=rate, games=games)
         else:
@@ -208,7 +211,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
 
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
     control_dt = trainer.env.control_dt(trainer.env_params)
-    progress = _Progress(config.progress, start, config.iterations)
+    progress = _Progress(config.progress, start, config.iterations, config.adversary)
     try:
         with open(run_dir / "metrics.jsonl", "a") as log:
             for iteration in range(start + 1, config.iterations + 1):
