@@ -15,6 +15,7 @@ Two implementations:
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import math
 
@@ -51,7 +52,7 @@ class WorldStep:
     """An internal agent slot that touched / kicked the ball this step, if any."""
 
 
-class World:
+class World(abc.ABC):
     """Interface of a world (see the module docstring). All values in Sim2D units."""
 
     team_size: int
@@ -68,35 +69,42 @@ class World:
     def team_of(self, slot: int) -> int:
         return BLUE if slot < self.team_size else RED
 
+    @abc.abstractmethod
     def reset(self, active: list[bool]) -> None:
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def poses(self) -> list[tuple[float, float, float]]:
         """(x, y, body direction in degrees) of every slot."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def vels(self) -> list[tuple[float, float]]:
         """Velocity of every slot (m/cycle)."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def ball(self) -> tuple[float, float, float, float]:
         """(x, y, vx, vy) of the ball."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def set_poses(self, poses: dict[int, tuple[float, float, float]]) -> None:
         """Teleport agents to (x, y, body) at rest."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def set_ball(self, x: float, y: float, vx: float = 0.0, vy: float = 0.0) -> None:
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def step(
         self, ext: dict[int, tuple[float, float, float]], ball_vel: tuple[float, float] | None
     ) -> WorldStep:
         """One Sim2D cycle. ``ext[slot] = (dx, dy, body)``: displacement (m) and body direction of the
         externally
         driven agents; ``ball_vel``: the ball's new velocity after Sim2D kicks (None: no kick)."""
-        raise NotImplementedError
+        ...
 
     def summary_extra(self) -> dict:
         return {}
