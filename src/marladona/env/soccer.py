@@ -3,7 +3,6 @@ rewards and spawning; auto-reset happens here, in one place, at the end of :meth
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import jax
@@ -78,7 +77,7 @@ class SoccerEnv:
 
     def max_steps(self, params: EnvParams) -> int:
         """Control steps of a full game (time limit)."""
-        return int(math.ceil(round(params.episode_length_s / (self.config.substeps * params.dt), 6)))
+        return int(self._max_steps_traced(params))
 
     def _max_steps_traced(self, params: EnvParams) -> jax.Array:
         return jnp.ceil(jnp.round(params.episode_length_s / (self.config.substeps * params.dt), 4)).astype(
@@ -123,10 +122,9 @@ class SoccerEnv:
         cfg = self.config
         batch = pose.shape[0]
         active = spawn.active_mask(team_size, cfg.max_team_size)
-        _, hw, _ = spawn.field_geometry(params, field_level)
+        hl, hw, ghw = spawn.field_geometry(params, field_level)
         pose = jnp.where(active[..., None], pose, spawn.parking_pose(cfg, hw, params))
         vel = jnp.where(active[..., None], vel, 0.0)
-        hl, _, ghw = spawn.field_geometry(params, field_level)
         owner = referee.ownership(pose, active, ball_pos, params.ownership_radius)
         return GameState(
             pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, active=active, team_size=team_size,
