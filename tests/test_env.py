@@ -300,6 +300,12 @@ def test_time_limit_truncates_and_final_obs_is_pre_reset(env3):
     _, step, clean = jitted(env3)
     max_steps = env3.max_steps(params)
     assert max_steps == 375
+    # The same int while tracing a jitted function that closes over params (scan lengths need it), and for
+    # other lengths/substep sizes it agrees with the limit the step applies.
+    assert jax.jit(lambda: jnp.int32(env3.max_steps(params)))() == 375
+    for length, dt in ((30.0, 0.02), (12.3, 0.02), (7.0, 0.015)):
+        p = params.replace(episode_length_s=length, dt=dt)
+        assert env3.max_steps(p) == int(env3._max_steps_traced(p)), (length, dt)
     state = scene(env3, params, {0: (-1.0, 0.0, 0.0), 3: (1.0, 0.0, 0.0)}, (0.0, 0.5))
     state = state.replace(time=jnp.array([max_steps - 1], jnp.int32))
     new, obs, _, term, trunc, info = step(keys(1), state, zero_actions(env3), params)

@@ -7,6 +7,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from marladona.config import EnvConfig
 from marladona.env import observation as obs_lib
@@ -76,8 +77,16 @@ class SoccerEnv:
         return self.config.substeps * params.dt
 
     def max_steps(self, params: EnvParams) -> int:
-        """Control steps of a full game (time limit)."""
-        return int(self._max_steps_traced(params))
+        """Control steps of a full game (time limit), as a Python int; needs concrete ``params``.
+
+        Computed with NumPy, not jnp, so it also works while tracing a jitted function that closes over
+        ``params`` (jnp would stage the arithmetic into the trace and return a tracer)."""
+        try:
+            length, dt = float(params.episode_length_s), float(params.dt)
+        except jax.errors.ConcretizationTypeError as exc:
+            raise TypeError("SoccerEnv.max_steps needs concrete params (episode_length_s, dt); inside jit use the "
+                            "traced time limit of the state instead") from exc
+        return int(np.ceil(np.round(np.float32(length) / np.float32(self.config.substeps * np.float32(dt)), 4)))
 
     def _max_steps_traced(self, params: EnvParams) -> jax.Array:
         return jnp.ceil(jnp.round(params.episode_length_s / (self.config.substeps * params.dt), 4)).astype(
