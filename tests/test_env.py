@@ -295,6 +295,56 @@ def test_dribbled_goal_reaches_the_scoring_team_through_step(env3):
     assert total[3] < -0.9 * goal_value
 
 
+def _curriculum_batch(env, params, games):
+    """Games ``(field_level, ball_level, outcome)``: outcome 'blue' / 'red' scores this step, 'draw' ends at the
+    time limit this step."""
+    b = len(games)
+    pose = np.zeros((b, env.num_agents, 3), np.float32)
+    pose[:, 0] = (0.0, 1.0, 0.0)
+    pose[:, 3] = (0.5, -1.0, 0.0)
+    ball, ball_vel, time = np.zeros((b, 2), np.float32), np.zeros((b, 2), np.float32), np.zeros(b, np.int32)
+    for i, (level, _, outcome) in enumerate(games):
+        hl = params.field_lengths[level] / 2
+        if outcome == "draw":
+            time[i] = env.max_steps(params) - 1
+        else:
+            sign = 1.0 if outcome == "blue" else -1.0
+            ball[i], ball_vel[i] = (sign * (hl - 0.01), 0.2), (sign * 1.0, 0.0)
+    return env.make_state(pose, ball, np.ones((b, 2), np.int32), field_level=np.array([g[0] for g in games]),
+                          ball_level=np.array([g[1] for g in games]), ball_vel=ball_vel, time=time, params=params)
+
+
+def test_curricula_move_levels_by_the_game_outcome(env3):
+    """Field and ball-spawn levels go up after a blue win, down after a loss, stay after a draw, within the
+    params' range; a win at the top field level sends the game to a drawn level; off, nothing moves."""
+    params = env3.default_params.replace(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
+    _, step, _ = jitted(env3)
+    games = [(1, 5, "blue"), (1, 5, "red"), (1, 5, "draw"), (0, 0, "red"), (2, 10, "blue"), (2, 9, "draw")]
+    state = _curriculum_batch(env3, params, games)
+    new, _, _, term, trunc, info = step(keys(len(games)), state, zero_actions(env3, len(games)), params)
+    assert np.asarray(term | trunc).all()
+    np.testing.assert_array_equal(np.asarray(info["episode"].score)[:, 0] > 0, [1, 0, 0, 0, 1, 0])
+    np.testing.assert_array_equal(np.asarray(new.field_level), [2, 0, 1, 0, 3, 2])
+    np.testing.assert_array_equal(np.asarray(new.ball_level), [6, 4, 5, 0, 10, 9])
+    np.testing.assert_array_equal(np.asarray(new.next_field_level), np.asarray(new.field_level))
+    np.testing.assert_array_equal(np.asarray(new.next_ball_level), np.asarray(new.ball_level))
+    # The new game is really played on its new level: the field geometry follows it.
+    assert np.isclose(float(env3.geometry(new.field_level, params)[0][1]), params.field_lengths[0] / 2)
+    # A win at the top field level: the next level is drawn in [field_level_min, field_level_max].
+    top = [(3, 10, "blue")] * 64
+    new, *_ = step(keys(64, 1), _curriculum_batch(env3, params, top), zero_actions(env3, 64), params)
+    levels = set(np.asarray(new.field_level).tolist())
+    assert levels <= {0, 1, 2, 3} and len(levels) >= 3, levels
+    narrow = params.replace(field_level_min=2)
+    new, *_ = step(keys(64, 1), _curriculum_batch(env3, narrow, top), zero_actions(env3, 64), narrow)
+    assert set(np.asarray(new.field_level).tolist()) == {2, 3}
+    # Off (the environment's default): every game keeps its levels.
+    off = env3.default_params.replace(ball_level_min=0)
+    new, *_ = step(keys(len(games)), _curriculum_batch(env3, off, games), zero_actions(env3, len(games)), off)
+    np.testing.assert_array_equal(np.asarray(new.field_level), [g[0] for g in games])
+    np.testing.assert_array_equal(np.asarray(new.ball_level), [g[1] for g in games])
+
+
 def test_time_limit_truncates_and_final_obs_is_pre_reset(env3):
     params = env3.default_params
     _, step, clean = jitted(env3)

@@ -77,8 +77,13 @@ def test_run_directory_contents(runs):
     assert names == ["iter_00000002", "iter_00000004"]
     assert not [p for p in (run / "checkpoints").iterdir() if p.name.startswith(".")]  # no temp leftovers
     metrics = read_metrics(run)
-    prefixes = ("train/", "loss/", "perf/", "reward/", "game/")
+    prefixes = ("train/", "loss/", "perf/", "reward/", "game/", "curriculum/")
     assert all(k.startswith(prefixes) for m in metrics for k in m)
+    levels = TINY.env_params
+    for m in metrics:
+        assert levels.field_level_min <= m["curriculum/field_level"] <= levels.field_level_max
+        assert levels.ball_level_min <= m["curriculum/ball_level"] <= levels.ball_level_max
+        assert 0.0 <= m["curriculum/top_share"] <= 1.0
     for term in ("score", "ball_out", "collision", "ball_to_goal", "base_to_ball", "ball_direction"):
         assert f"reward/{term}" in metrics[0]
     assert metrics[-1]["perf/agent_steps_per_s"] > 0
@@ -136,18 +141,26 @@ def test_logged_outcomes_come_from_the_finished_games():
     (Reading the score after the reset zeroed it, as the public code does, would count 4 draws.)"""
     config = EnvConfig(max_team_size=1)
     env = marladona.SoccerEnv(config)
-    params = EnvParams(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0)
+    # The training curricula are on: the next games' levels must follow these outcomes through the rollout.
+    params = TrainConfig().env_params.replace(team_size_min=1, team_size_max=1, field_level_min=0,
+                                              field_level_max=1)
+    assert params.field_curriculum and params.ball_curriculum
     hl = params.field_lengths[0] / 2
     pose = jnp.asarray([[[-1.0, 1.0, 0.0], [1.0, 1.0, np.pi]]] * 4)
     ball = jnp.asarray([[hl - 0.02, 0.0], [hl - 0.02, 0.1], [-hl + 0.02, 0.0], [-hl + 0.02, -0.1]])
     ball_vel = jnp.asarray([[2.0, 0.0], [2.0, 0.0], [-2.0, 0.0], [-2.0, 0.0]])
-    state = env.make_state(pose, ball, jnp.ones((4, 2), jnp.int32), ball_vel=ball_vel, params=params)
+    state = env.make_state(pose, ball, jnp.ones((4, 2), jnp.int32), ball_vel=ball_vel, ball_level=5,
+                           params=params)
     obs = env.observe(jax.random.split(jax.random.PRNGKey(0), 4), state, params)
     net = ActorCritic()
     net_params = net.init(jax.random.PRNGKey(1), jax.tree.map(lambda x: x[:, :1], obs.actor))
     static = get_adversary("static")
-    _, _, transitions, stats = ppo.rollout(jax.random.PRNGKey(2), net_params, state, obs, params, env=env,
-                                           network=net, adversary=static, num_steps=3)
+    env_state, _, transitions, stats = ppo.rollout(jax.random.PRNGKey(2), net_params, state, obs, params,
+                                                   env=env, network=net, adversary=static, num_steps=3)
+    # Wins moved the field level up (0 -> 1) and the ball towards the centre (5 -> 6); losses moved the ball
+    # deeper into blue's half (5 -> 4) and kept the field at its lowest level. (No game ends again in 3 steps.)
+    np.testing.assert_array_equal(np.asarray(env_state.field_level), [1, 1, 0, 0])
+    np.testing.assert_array_equal(np.asarray(env_state.ball_level), [6, 6, 4, 4])
     assert int(jnp.sum(transitions.terminated[0])) == 4  # all four games end with a goal at the first step
     assert float(stats["wins"]) == 2 and float(stats["losses"]) == 2 and float(stats["draws"]) == 0
     assert float(stats["goals_for"]) == 2 and float(stats["goals_against"]) == 2

@@ -75,7 +75,12 @@ class EnvParams:
     field_level_min: int = 0
     """Lowest field level drawn at ``reset`` (games then keep their level across auto-resets)."""
     field_level_max: int = 3
-    """Highest field level drawn at ``reset``."""
+    """Highest field level drawn at ``reset`` (and the top of the field curriculum)."""
+    field_curriculum: bool = False
+    """Game-outcome curriculum of the field level (legged_gym's terrain curriculum, as the paper): when a game
+    ends, its next game is one level up after a blue win, one down after a loss, the same after a draw, within
+    ``[field_level_min, field_level_max]``; a win at the top level sends the game to a level drawn uniformly in
+    that range (so that easy levels are not forgotten). Off: a game keeps its level."""
     # --- bodies -----------------------------------------------------------------------------------------
     agent_radius: float = 0.1
     """Agent disc radius (m)."""
@@ -159,7 +164,11 @@ class EnvParams:
     ball_level_min: int = 10
     """Lowest ball-spawn level drawn at reset (10: around the centre, the unbiased game)."""
     ball_level_max: int = 10
-    """Highest ball-spawn level drawn at reset."""
+    """Highest ball-spawn level drawn at reset (and the top of the ball-spawn curriculum)."""
+    ball_curriculum: bool = False
+    """Game-outcome curriculum of the ball-spawn level (the paper's initial-position curriculum): a game's next
+    ball level is one up (towards the centre) after a blue win, one down (deeper into blue's half) after a loss,
+    the same after a draw, within ``[ball_level_min, ball_level_max]``. Off: a game keeps its level."""
     # --- observations -----------------------------------------------------------------------------------
     noise_pos_actor: float = 0.002
     """Uniform noise amplitude on normalised positions seen by the actor (own pose, ball, neighbours)."""

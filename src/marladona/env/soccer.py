@@ -110,16 +110,20 @@ class SoccerEnv:
         cfg = self.config
         batch = keys.shape[0]
         a = cfg.num_agents
-        u = spawn.uniforms(keys, 3 * a + 6)                      # one draw per game: everything a reset needs
+        # One draw per game, everything a reset needs: 3A + 2 spawn numbers, then damping, ball level, field
+        # level and the two team sizes.
+        u = spawn.uniforms(keys, 3 * a + 7)
         if team_size is None:
             team_size = jnp.stack([spawn.uniform_int(u[-1], params.team_size_min, params.team_size_max),
                                    spawn.uniform_int(u[-2], params.team_size_min, params.team_size_max)], -1)
+        drawn_field = spawn.uniform_int(u[-3], params.field_level_min, params.field_level_max)
         if field_level is None:
-            field_level = spawn.uniform_int(u[-3], params.field_level_min, params.field_level_max)
+            field_level = drawn_field
+        field_level = jnp.asarray(field_level, jnp.int32)
+        field_level = jnp.where(field_level < 0, drawn_field, field_level)    # -1: draw (curriculum wrap-around)
         if ball_level is None:
             ball_level = spawn.uniform_int(u[-4], params.ball_level_min, params.ball_level_max)
         team_size = jnp.asarray(team_size, jnp.int32)
-        field_level = jnp.asarray(field_level, jnp.int32)
         ball_level = jnp.asarray(ball_level, jnp.int32)
         pose, ball_pos = spawn.spawn(u[: 3 * a + 2], cfg, params, team_size, field_level, ball_level)
         damping = params.ball_damping_min + u[3 * a + 2] * (params.ball_damping_max - params.ball_damping_min)
@@ -290,11 +294,10 @@ class SoccerEnv:
                                 pose_hist=pose_hist, owner=owner, last_owner=last_owner, in_collision=in_coll,
                                 stats=stats)
         done = terminated | truncated
+        stepped = self._curriculum(stepped, done, params)
         final_obs = self._clean_obs(stepped, params)
         if cfg.auto_reset:
             fresh = self._reset_state(k_reset, params, stepped.next_field_level, stepped.next_ball_level, None)
-            fresh = fresh.replace(next_field_level=stepped.next_field_level,
-                                  next_ball_level=stepped.next_ball_level)
             new_state = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), fresh, stepped)
             clean = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), self._clean_obs(fresh, params),
                                  final_obs)
@@ -314,6 +317,20 @@ class SoccerEnv:
                        "collision": coll_events},
         }
         return new_state, obs, rew, terminated, truncated, info
+
+
+    @staticmethod
+    def _curriculum(state: GameState, done: jax.Array, params: EnvParams) -> GameState:
+        """Next field and ball-spawn levels of the games that just ended, from blue's result (see
+        ``EnvParams.field_curriculum`` / ``ball_curriculum``). A field level of -1 means "draw one at reset"."""
+        score = state.stats.score
+        outcome = jnp.sign(score[:, 0] - score[:, 1]).astype(jnp.int32)          # +1 win, 0 draw, -1 loss
+        field = state.field_level + outcome
+        field = jnp.where(field > params.field_level_max, -1, jnp.maximum(field, params.field_level_min))
+        ball = jnp.clip(state.ball_level + outcome, params.ball_level_min, params.ball_level_max)
+        return state.replace(
+            next_field_level=jnp.where(done & params.field_curriculum, field, state.next_field_level),
+            next_ball_level=jnp.where(done & params.ball_curriculum, ball, state.next_ball_level))
 
 
 def _split2(keys: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -26,6 +26,7 @@ def _play(key_games: jax.Array, params: Any, env_params: Any, field_level: jax.A
     num_blue = env.num_agents // 2
     key_reset, key_run = jax.random.split(key_games)
     state, obs = env.reset(jax.random.split(key_reset, num_games), env_params, field_level=field_level,
+                           ball_level=jnp.full((num_games,), env_params.ball_level_max, jnp.int32),
                            team_size=team_size)
 
     def step(carry, key_step):
@@ -53,7 +54,8 @@ def evaluate_policy(params: Any, config: TrainConfig, *, opponent: str = "bot", 
     duration, from blue's point of view).
 
     ``field_level`` defaults to the highest level of the training params, ``team_size`` (players per team, both
-    teams) to ``config.env.max_team_size``.
+    teams) to ``config.env.max_team_size``; the ball spawns at the top ball-spawn level (``ball_level_max``, the
+    centre by default: the paper's "equal" scenario).
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")

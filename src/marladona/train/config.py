@@ -114,8 +114,9 @@ class TrainConfig:
     """PPO settings."""
     env: EnvConfig = EnvConfig()
     """Static environment shapes."""
-    env_params: EnvParams = EnvParams()
-    """Numeric environment parameters."""
+    env_params: EnvParams = EnvParams(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
+    """Numeric environment parameters. Training defaults: the field and ball-spawn curricula on, ball levels
+    0 (deep in blue's half) to 10 (the centre); evaluation plays the top levels of both."""
 
     def __post_init__(self) -> None:
         check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)

@@ -446,6 +446,12 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
     metrics.update({f"loss/{k}": jnp.mean(v) for k, v in aux.items()})
     metrics["train/learning_rate"] = learning_rate
     metrics["train/value_mean"] = masked_mean(transitions.value, transitions.mask.astype(jnp.float32))
+    # Where the games stand in the curricula (means over the games at the end of the rollout).
+    metrics["curriculum/field_level"] = jnp.mean(env_state.field_level.astype(jnp.float32))
+    metrics["curriculum/ball_level"] = jnp.mean(env_state.ball_level.astype(jnp.float32))
+    metrics["curriculum/top_share"] = jnp.mean(((env_state.field_level == env_params.field_level_max)
+                                                & (env_state.ball_level == env_params.ball_level_max))
+                                               .astype(jnp.float32))
     new_state = TrainState(params=params, opt_state=opt_state, learning_rate=learning_rate, env_state=env_state,
                            obs=obs, key=key, iteration=state.iteration + 1)
     return new_state, metrics

@@ -4,7 +4,8 @@ A run directory holds::
 
     config.json      the resolved TrainConfig
     git.json         commit of the code that ran (and git.diff when the tree had changes)
-    metrics.jsonl    one JSON object per iteration, namespaced keys (train/, loss/, perf/, reward/<term>, game/)
+    metrics.jsonl    one JSON object per iteration, namespaced keys (train/, loss/, perf/, reward/<term>, game/,
+                     curriculum/)
     tb/              TensorBoard event files (the same scalars)
     checkpoints/iter_<N>/   see marladona.train.checkpoint
 
@@ -130,7 +131,7 @@ def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str
     for key in [k for k in m if k.startswith("reward/")]:
         out[key] = m.pop(key) / max(steps, 1.0)
     out["train/agent_steps"] = steps
-    out.update(m)  # loss/* and train/*
+    out.update(m)  # loss/*, train/* and curriculum/*
     out["perf/iteration_s"] = seconds
     out["perf/agent_steps_per_s"] = steps / seconds
     return out
@@ -159,7 +160,8 @@ class _Progress:
         n = w + d + lo
         rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
         pct = lambda x: 100 * x / max(n, 1)
-        games = f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}"
+        games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}  "
+                 f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}")
         if self.enabled:
             self.bar.update(self.task, completed=iteration, rate=rate, games=games)
         else:
