@@ -106,6 +106,8 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=2.0, help="training wall-time budget (evaluations excluded)")
     ap.add_argument("--num-envs", type=int, default=TrainConfig().num_envs)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--static-share", type=float, default=TrainConfig().static_share,
+                    help="share of the training games whose red team stands still (TrainConfig.static_share)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
     ap.add_argument("--eval-games", type=int, default=200)
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
@@ -115,6 +117,7 @@ def main() -> None:
         print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
         return
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
+                         static_share=args.static_share,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

@@ -18,7 +18,7 @@ from marladona.env.params import EnvParams
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
-from marladona.train.adversary import get_adversary
+from marladona.train.adversary import StaticShare, get_adversary
 from marladona.train.config import PPOConfig, TrainConfig, config_from_dict, config_to_dict
 from marladona.train.runner import read_metrics, train
 
@@ -134,6 +134,21 @@ def test_config_json_round_trip_and_validation():
         TrainConfig(adversary="nobody")
     with pytest.raises(ValueError, match="EnvParams.team_size_max"):
         TrainConfig(env=EnvConfig(max_team_size=2))  # default params draw up to 3 players
+    with pytest.raises(ValueError, match=r"TrainConfig.static_share=1.5 is outside the allowed range \[0"):
+        TrainConfig(static_share=1.5)
+
+
+def test_static_share_stills_the_first_games_only():
+    env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
+    params = env.default_params
+    _, obs = env.reset(jax.random.split(jax.random.PRNGKey(4), 8), params)
+    bot = get_adversary("bot")
+    mixed = StaticShare(bot, 0.3)  # ceil(0.3 * 8) = 3 static games
+    full, part = bot(None, obs.actor, params), jax.jit(mixed)(None, obs.actor, params)
+    assert float(jnp.abs(full[:3]).max()) > 0.1  # the bot does move in those games
+    np.testing.assert_array_equal(np.asarray(part[:3]), 0.0)
+    np.testing.assert_allclose(np.asarray(part[3:]), np.asarray(full[3:]), atol=1e-5)
+    assert StaticShare(bot, 0.3) == mixed and hash(StaticShare(bot, 0.3)) == hash(mixed)  # one compiled epoch
 
 
 def test_logged_outcomes_come_from_the_finished_games():

@@ -7,6 +7,8 @@ actor observation of *all* slots (each slot in its own team frame); training and
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -51,3 +53,22 @@ def bot_adversary(key_adversary: jax.Array, obs: Any, env_params: Any) -> jax.Ar
 
 register_adversary("static", static_adversary)
 register_adversary("bot", bot_adversary)
+
+
+@dataclasses.dataclass(frozen=True)
+class StaticShare:
+    """``adversary`` in all games but the first ``ceil(share * B)`` of the batch, whose red team stands still.
+
+    Game slots never move in a batch, so those games are static for the whole run (each with its own
+    curriculum levels). This mirrors what the public MARLadona code trains against in practice: its red team
+    plays the untrained initial policy, whose deterministic Beta means are close to all-zero commands.
+    """
+
+    adversary: Adversary
+    share: float
+
+    def __call__(self, key_adversary: jax.Array, obs: Any, env_params: Any) -> jax.Array:
+        actions = self.adversary(key_adversary, obs, env_params)
+        games = actions.shape[0]
+        static = jnp.arange(games) < math.ceil(self.share * games)
+        return jnp.where(static[:, None, None], 0.0, actions)

@@ -102,6 +102,10 @@ class TrainConfig:
     """Parallel games."""
     adversary: str = "bot"
     """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
+    static_share: float = 0.25
+    """Share of the games (the first ones of the batch) whose red team stands still instead of playing
+    ``adversary``: easy games in which the trainee meets the scoring reward early (0 turns it off; the public
+    code's red team, the untrained initial policy, is close to static)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many iterations (and always after the last one)."""
     keep_checkpoints: int = 5
@@ -122,6 +126,7 @@ class TrainConfig:
         check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)
         check_int("TrainConfig.seed", self.seed, 0, 2**31 - 1)
         check_int("TrainConfig.num_envs", self.num_envs, 1, 10_000_000)
+        check_range("TrainConfig.static_share", self.static_share, 0.0, 1.0)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
         from marladona.train.adversary import ADVERSARIES

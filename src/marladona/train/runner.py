@@ -32,7 +32,7 @@ from marladona.env.soccer import SoccerEnv
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
-from marladona.train.adversary import get_adversary
+from marladona.train.adversary import StaticShare, get_adversary
 from marladona.train.config import TrainConfig, config_from_dict, config_to_dict
 
 RESUME_MUTABLE = ("iterations", "checkpoint_every", "keep_checkpoints", "progress", "resume", "run_dir")
@@ -101,6 +101,8 @@ class Trainer:
         self.env_params = config.env_params
         self.network = ActorCritic(config.network)
         self.adversary = get_adversary(config.adversary)
+        if config.static_share > 0:
+            self.adversary = StaticShare(self.adversary, config.static_share)
         self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
                                                 config.minibatch_size)
 
@@ -213,7 +215,8 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
 
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
     control_dt = trainer.env.control_dt(trainer.env_params)
-    progress = _Progress(config.progress, start, config.iterations, config.adversary)
+    opponent = config.adversary + (f" ({100 * config.static_share:.0f} % static)" if config.static_share else "")
+    progress = _Progress(config.progress, start, config.iterations, opponent)
     try:
         with open(run_dir / "metrics.jsonl", "a") as log:
             for iteration in range(start + 1, config.iterations + 1):
