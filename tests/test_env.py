@@ -353,6 +353,8 @@ def test_time_limit_truncates_and_final_obs_is_pre_reset(env3):
     # The same int while tracing a jitted function that closes over params (scan lengths need it), and for
     # other lengths/substep sizes it agrees with the limit the step applies.
     assert jax.jit(lambda: jnp.int32(env3.max_steps(params)))() == 375
+    with pytest.raises(TypeError, match="concrete params"):
+        jax.jit(env3.max_steps)(params)
     for length, dt in ((30.0, 0.02), (12.3, 0.02), (7.0, 0.015)):
         p = params.replace(episode_length_s=length, dt=dt)
         assert env3.max_steps(p) == int(env3._max_steps_traced(p)), (length, dt)
