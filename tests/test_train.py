@@ -234,3 +234,15 @@ def test_cli_evaluate_json(runs, capsys):
     # Deterministic: the same seed gives the same games.
     assert cli.main(["evaluate", "--checkpoint", str(root / "straight"), "--games", "6", "--json"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == line
+
+
+def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
+    """`marladona evaluate --checkpoint pretrained/3v3 --opponent bot` works from a fresh checkout."""
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "pretrained" / "3v3"
+    params, config = marladona.load_checkpoint(path)
+    assert config.env.max_team_size == 3 and jax.tree.leaves(params)
+    assert cli.main(["evaluate", "--checkpoint", str(path), "--opponent", "bot", "--games", "4", "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
