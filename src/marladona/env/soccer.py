@@ -86,11 +86,14 @@ class SoccerEnv:
         except jax.errors.ConcretizationTypeError as exc:
             raise TypeError("SoccerEnv.max_steps needs concrete params (episode_length_s, dt); inside jit use the "
                             "traced time limit of the state instead") from exc
-        return int(np.ceil(np.round(np.float32(length) / np.float32(self.config.substeps * np.float32(dt)), 4)))
+        return int(self._time_limit(np, length, dt))
 
     def _max_steps_traced(self, params: EnvParams) -> jax.Array:
-        return jnp.ceil(jnp.round(params.episode_length_s / (self.config.substeps * params.dt), 4)).astype(
-            jnp.int32)
+        return self._time_limit(jnp, params.episode_length_s, params.dt).astype(jnp.int32)
+
+    def _time_limit(self, xp, length, dt):
+        """The one time-limit formula, in float32 with NumPy (``xp=np``) or traced (``xp=jnp``)."""
+        return xp.ceil(xp.round(xp.float32(length) / (self.config.substeps * xp.float32(dt)), 4))
 
     def geometry(self, level: jax.Array, params: EnvParams):
         """Half length, half width, half goal width (m) of field levels."""
@@ -317,7 +320,6 @@ class SoccerEnv:
                        "collision": coll_events},
         }
         return new_state, obs, rew, terminated, truncated, info
-
 
     @staticmethod
     def _curriculum(state: GameState, done: jax.Array, params: EnvParams) -> GameState:
