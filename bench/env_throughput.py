@@ -3,8 +3,12 @@
 For each batch size both environments are warmed up, then stepped for about ``--seconds`` of wall time:
 
 * **ours**: ``jax.jit`` of a ``lax.scan`` over ``--scan-length`` calls of ``SoccerEnv.step`` (the form a
-  training rollout takes), uniform random actions in [-1, 1] for all 6 agents drawn inside the scan,
-  auto-reset on, every game 3v3 (team size fixed), ``block_until_ready`` after each call.
+  training rollout takes), uniform random actions in [-1, 1] for all 6 agents drawn before the timing (as for
+  VMAS; the per-game step keys are split inside, they are part of the step's interface),
+  auto-reset on, every game 3v3 (team size fixed), ``block_until_ready`` after each call. Measured twice: on
+  one XLA CPU device (XLA runs the step on one core) and with the batch split over one device per core
+  (``marladona.parallel``, ``--devices``); the second is "ours" in the JSON line, as VMAS gets its best thread
+  count.
 * **VMAS**: ``vmas.make_env("football", num_envs=B, device="cpu")`` with 3 blue and 3 red agents, the red
   heuristic AI off so that all 6 agents take uniform random actions as ours do (``--vmas-red-ai`` turns it
   on), under ``torch.no_grad``. Its control rate is the scenario's own (dt 0.1 s, 2 substeps);
@@ -18,7 +22,8 @@ thread count of ``--torch-threads`` (default 1 and the core count), and the fast
 torch's two threads can stall each other (at batch 4096 one step took ~1 s with 2 threads against ~40 ms
 with 1).
 The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_steps_per_s": ...,
-"ratio_vs_vmas": ...}`` (ratio = ours / VMAS).
+"ratio_vs_vmas": ..., "ours_devices": ..., "ours_one_device_env_steps_per_s": ..., "ratio_one_device_vs_vmas": ...}``
+(ratio = ours / VMAS).
 
     python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--no-vmas]
 """
@@ -35,8 +40,10 @@ import sys
 import time
 
 import jax
+import jax.numpy as jnp
 
 import marladona
+import marladona.parallel as par
 
 TEAM = 3
 JSON_BATCH = 4096
@@ -45,33 +52,40 @@ MIN_CALLS = 5
 shared machine's stalls (one call taking many times longer) do not move."""
 
 
-def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int) -> float:
-    """Env steps per second of SoccerEnv (3v3) at this batch size."""
+def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1) -> float:
+    """Env steps per second of SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU
+    devices (``marladona.parallel.over_devices``; 1 = the plain call)."""
     env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=TEAM))
     params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
     num_agents = env.num_agents
 
-    @jax.jit
-    def run(state, key):
-        def body(carry, _):
+    def rollout(state, key, actions):
+        b = state.batch_size        # this device's share of the batch
+        key = key[0]
+
+        def body(carry, act):
             state, key = carry
-            key, k_act, k_step = jax.random.split(key, 3)
-            actions = jax.random.uniform(k_act, (batch, num_agents, 5), minval=-1.0, maxval=1.0)
-            state, _, reward, *_ = env.step(jax.random.split(k_step, batch), state, actions, params)
-            return (state, key), reward[0, 0]
+            key, k_step = jax.random.split(key)
+            state, _, reward, *_ = env.step(jax.random.split(k_step, b), state, act, params)
+            return (state, key), reward[:1, 0]
 
-        (state, key), r = jax.lax.scan(body, (state, key), None, length=scan_length)
-        return state, key, r
+        (state, key), r = jax.lax.scan(body, (state, key), jnp.swapaxes(actions, 0, 1))
+        return state, key[None], r.T
 
-    key = jax.random.key(0)
-    state, _ = jax.jit(env.reset)(jax.random.split(jax.random.key(1), batch), params)
+    mesh = par.device_mesh(jax.local_devices()[:devices])
+    run = jax.jit(par.over_devices(rollout, batched=(0, 1, 2), mesh=mesh))
+    key = jax.random.split(jax.random.key(0), devices)
+    # Random actions are drawn once, outside the timing, as for VMAS: [B, scan, A, 5] (batch leading).
+    actions = jax.random.uniform(jax.random.key(2), (batch, scan_length, num_agents, 5), minval=-1.0, maxval=1.0)
+    state, _ = jax.jit(par.over_devices(env.reset, batched=(0,), mesh=mesh))(
+        jax.random.split(jax.random.key(1), batch), params)
     for _ in range(warmup_calls):
-        state, key, r = run(state, key)
+        state, key, r = run(state, key, actions)
     jax.block_until_ready(r)
     times = []
     while sum(times) < seconds or len(times) < MIN_CALLS:
         t0 = time.perf_counter()
-        state, key, r = run(state, key)
+        state, key, r = run(state, key, actions)
         jax.block_until_ready(r)
         times.append(time.perf_counter() - t0)
     return scan_length * batch / statistics.median(times)
@@ -150,7 +164,12 @@ def main() -> None:
     ap.add_argument("--vmas-match-rate", action="store_true",
                     help="run VMAS at our control period and substeps (0.08 s, 4) instead of its own "
                          "(0.1 s, 2)")
+    ap.add_argument("--devices", type=int, default=None,
+                    help="XLA CPU devices for ours (default: one per core); batches that are not a multiple of it "
+                         "run on one device. Ours is measured on one device and, when this is > 1, on all of them")
     args = ap.parse_args()
+    if args.vmas_worker is None:
+        devices = par.use_host_devices(args.devices)   # before JAX's first computation
     if args.vmas_worker is not None:
         try:
             import torch
@@ -166,9 +185,14 @@ def main() -> None:
     ours, theirs = {}, {}
     vmas_missing = False
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
+    one = {}
     for batch in args.batches:
-        ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup)
-        print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}", flush=True)
+        one[batch] = ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup)
+        print(f"{'ours':<6} {batch:>6} {one[batch]:>14,.0f} {one[batch] * 2 * TEAM:>15,.0f}   (1 device)", flush=True)
+        if devices > 1 and batch % devices == 0:
+            ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup, devices)
+            print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}   "
+                  f"({devices} devices: {ours[batch] / one[batch]:.2f}x one device)", flush=True)
         if not args.no_vmas and not vmas_missing:
             if args.vmas_in_process:
                 tries = {None: bench_vmas(batch, args.seconds, args.vmas_warmup, args.vmas_red_ai,
@@ -189,7 +213,10 @@ def main() -> None:
     v = theirs.get(b)
     print(json.dumps({"batch": b, "ours_env_steps_per_s": round(ours[b], 1),
                       "vmas_env_steps_per_s": None if v is None else round(v, 1),
-                      "ratio_vs_vmas": None if v is None else round(ours[b] / v, 2)}))
+                      "ratio_vs_vmas": None if v is None else round(ours[b] / v, 2),
+                      "ours_devices": devices if b % devices == 0 else 1,
+                      "ours_one_device_env_steps_per_s": round(one[b], 1),
+                      "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2)}))
 
 
 if __name__ == "__main__":

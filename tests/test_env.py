@@ -559,3 +559,25 @@ def test_chunked_step_equals_unchunked_step():
     assert bool(out_a[4][:2].all())
     for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)
+
+
+@pytest.mark.parametrize("ended", [(1, 6), (0, 2, 3, 5, 7)])
+def test_reset_of_the_ended_games_only_equals_resetting_all(ended):
+    """reset_slots=3: with two ended games only their fresh starts are computed; with five the step falls back to
+    fresh starts for all. Both must equal the plain reset of every game (reset_slots=0)."""
+    plain = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0, reset_slots=0))
+    few = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0, reset_slots=3))
+    params = plain.default_params.replace(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
+    state, _ = plain.reset(keys(8, 4), params)
+    ended = np.asarray(ended)
+    state = state.replace(time=state.time.at[ended].set(plain.max_steps(params) - 1),
+                          field_level=state.field_level.at[ended].set(1))
+    act = jax.random.uniform(jax.random.key(5), (8, 4, 5), minval=-1, maxval=1)
+    out_a = jax.jit(plain.step)(keys(8, 2), state, act, params)
+    out_b = jax.jit(few.step)(keys(8, 2), state, act, params)
+    done = np.asarray(out_a[4])
+    np.testing.assert_array_equal(np.flatnonzero(done), ended)
+    np.testing.assert_array_equal(np.asarray(out_b[0].time)[ended], 0)            # the ended games restarted
+    assert (np.delete(np.asarray(out_b[0].time), ended) == np.delete(np.asarray(state.time), ended) + 1).all()
+    for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)

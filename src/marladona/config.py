@@ -60,6 +60,10 @@ class EnvConfig:
     keeps the working set in the CPU cache; 0 disables chunking. Results do not depend on it."""
     auto_reset: bool = True
     """Reset finished games inside ``step`` (the pre-reset observation is kept in ``info``)."""
+    reset_slots: int = 16
+    """Fresh starts computed per step for every ``batch_chunk`` games (or for the batch when it is not chunked):
+    when at most this many of those games ended, only their fresh starts are computed; otherwise all games get
+    one. A speed setting only: results do not depend on it (0 always computes all)."""
 
     def __post_init__(self) -> None:
         check_int("EnvConfig.max_team_size", self.max_team_size, 1, 11)
@@ -68,6 +72,7 @@ class EnvConfig:
         check_int("EnvConfig.substeps", self.substeps, 1, 64)
         check_int("EnvConfig.contact_iterations", self.contact_iterations, 1, 64)
         check_int("EnvConfig.batch_chunk", self.batch_chunk, 0, 1 << 24)
+        check_int("EnvConfig.reset_slots", self.reset_slots, 0, 1 << 24)
 
     @property
     def num_agents(self) -> int:

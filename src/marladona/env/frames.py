@@ -19,8 +19,8 @@ from marladona.env.state import AgentObs, GameState
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap angles to [-pi, pi)."""
-    return (a + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    """Wrap angles to [-pi, pi] (floor-based: cheaper than a float modulo, which needs a sign fix-up)."""
+    return a - (2 * jnp.pi) * jnp.floor((a + jnp.pi) * (0.5 / jnp.pi))
 
 
 def team_sign(num_agents: int) -> np.ndarray:

@@ -135,7 +135,14 @@ def uniform_pm1(keys: jax.Array, shape: tuple[int, ...]) -> jax.Array:
 def add_noise(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp) -> AgentObs:
     """Uniform noise of amplitude ``pos_amp`` on positions / sin / cos and ``vel_amp`` on velocities; field info
     and counts are exact. Absent neighbours and inactive slots (``active [B, A]`` False) stay exactly zero.
-    ``key``: one key per game ``[B]``."""
+    ``key``: one key per game ``[B]``. With both amplitudes zero (the critic's default) nothing is drawn."""
+    if isinstance(pos_amp, (int, float)) and isinstance(vel_amp, (int, float)):
+        return obs if pos_amp == 0 and vel_amp == 0 else _noisy(obs, active, key, pos_amp, vel_amp)
+    silent = (jnp.asarray(pos_amp) == 0) & (jnp.asarray(vel_amp) == 0)
+    return jax.lax.cond(silent, lambda: obs, lambda: _noisy(obs, active, key, pos_amp, vel_amp))
+
+
+def _noisy(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp) -> AgentObs:
     amp = jnp.where(_LOCAL_NOISE_KIND == _POS, pos_amp, jnp.where(_LOCAL_NOISE_KIND == _VEL, vel_amp, 0.0))
     n_local = int(np.prod(obs.local.shape[1:]))
     n_nb = int(np.prod(obs.mates.shape[1:]))

@@ -25,6 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from marladona.env.frames import wrap_angle
 from marladona.env.params import EnvParams
 
 SPECULATIVE_MARGIN = 0.05
@@ -243,7 +244,7 @@ def substep(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array
     b = _solve_contacts(b, active, geo, params, iterations)
     dt = params.dt
     th = b.th + dt * b.w
-    th = (th + jnp.pi) % (2 * jnp.pi) - jnp.pi
+    th = wrap_angle(th)
     return b._replace(x=b.x + dt * b.vx, y=b.y + dt * b.vy, th=th, bx=b.bx + dt * b.bvx, by=b.by + dt * b.bvy)
 
 

@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from marladona.env.params import EnvParams
 from marladona.env.physics import Bodies, Geometry
@@ -82,15 +83,18 @@ def possession_events(owner: jax.Array, last_owner: jax.Array, num_agents: int):
 def collisions(pose: jax.Array, active: jax.Array, hl: jax.Array, ghw: jax.Array,
                params: EnvParams) -> jax.Array:
     """``[B, A]`` bool: agent closer than ``collision_radius`` to another active agent, closer than
-    ``post_collision_radius`` to a goal post, or more than ``collision_out_margin`` beyond a goal line."""
-    xy = pose[..., :2]
-    d = jnp.linalg.norm(xy[:, :, None] - xy[:, None, :] + 0.0, axis=-1)
-    a = pose.shape[1]
-    valid = active[:, :, None] & active[:, None, :] & ~jnp.eye(a, dtype=bool)
-    near_agent = jnp.any(valid & (d < params.collision_radius), axis=-1)
-    posts = jnp.stack([jnp.stack([hl, ghw], -1), jnp.stack([hl, -ghw], -1),
-                       jnp.stack([-hl, ghw], -1), jnp.stack([-hl, -ghw], -1)], 1)      # [B, 4, 2]
-    dp = jnp.linalg.norm(xy[:, :, None] - posts[:, None], axis=-1)
-    near_post = jnp.any(dp < params.post_collision_radius, axis=-1)
-    off_field = jnp.abs(xy[..., 0]) > hl[:, None] + params.collision_out_margin
-    return active & (near_agent | near_post | off_field)
+    ``post_collision_radius`` to a goal post, or more than ``collision_out_margin`` beyond a goal line.
+
+    Computed batch-last with squared distances; the nearest of the four posts is the one in the agent's
+    quadrant, ``(sign(x) hl, sign(y) ghw)``."""
+    x, y, act = pose[..., 0].T, pose[..., 1].T, active.T                # [A, B]
+    a = x.shape[0]
+    dx = x[:, None] - x[None]
+    dy = y[:, None] - y[None]
+    others = act[:, None] & act[None] & jnp.asarray(~np.eye(a, dtype=bool))[..., None]
+    near_agent = jnp.any(others & (dx * dx + dy * dy < params.collision_radius ** 2), axis=1)
+    px = jnp.abs(x) - hl[None]
+    py = jnp.abs(y) - ghw[None]
+    near_post = px * px + py * py < params.post_collision_radius ** 2
+    off_field = jnp.abs(x) > hl[None] + params.collision_out_margin
+    return (act & (near_agent | near_post | off_field)).T

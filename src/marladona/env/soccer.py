@@ -300,10 +300,7 @@ class SoccerEnv:
         stepped = self._curriculum(stepped, done, params)
         final_obs = self._clean_obs(stepped, params)
         if cfg.auto_reset:
-            fresh = self._reset_state(k_reset, params, stepped.next_field_level, stepped.next_ball_level, None)
-            new_state = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), fresh, stepped)
-            clean = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), self._clean_obs(fresh, params),
-                                 final_obs)
+            new_state, clean = self._auto_reset(k_reset, stepped, final_obs, done, params)
         else:
             new_state, clean = stepped, final_obs
         k_actor, k_critic = _split2(k_obs)
@@ -320,6 +317,39 @@ class SoccerEnv:
                        "collision": coll_events},
         }
         return new_state, obs, rew, terminated, truncated, info
+
+    def _auto_reset(self, keys, stepped: GameState, final_obs, done: jax.Array, params: EnvParams):
+        """Replace the games that ended (``done [B]``) by fresh ones drawn from their keys; returns the new state
+        and its clean observation.
+
+        A game's fresh start depends only on its own key and next levels, so only the games that ended need
+        one. When at most ``EnvConfig.reset_slots`` games of the batch (chunk) ended, which is the common case,
+        only that many fresh starts are computed, for the ended games' indices, and scattered into the batch;
+        otherwise every game gets a fresh start and the ended ones take it. Both branches give the same result.
+        """
+        batch = stepped.batch_size
+
+        def reset_all(_):
+            fresh = self._reset_state(keys, params, stepped.next_field_level, stepped.next_ball_level, None)
+            state = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), fresh, stepped)
+            clean = jax.tree.map(lambda f, x: jnp.where(_bcast(done, x), f, x), self._clean_obs(fresh, params),
+                                 final_obs)
+            return state, clean
+
+        slots = self.config.reset_slots
+        if slots == 0 or slots >= batch:
+            return reset_all(None)
+
+        def reset_few(_):
+            idx = jnp.nonzero(done, size=slots, fill_value=batch)[0]         # ended games, then out-of-range fill
+            src = jnp.minimum(idx, batch - 1)
+            fresh = self._reset_state(keys[src], params, stepped.next_field_level[src],
+                                      stepped.next_ball_level[src], None)
+            put = lambda x, f: x.at[idx].set(f, mode="drop")                  # noqa: E731 (fill indices dropped)
+            return (jax.tree.map(put, stepped, fresh),
+                    jax.tree.map(put, final_obs, self._clean_obs(fresh, params)))
+
+        return jax.lax.cond(jnp.sum(done) <= slots, reset_few, reset_all, None)
 
     @staticmethod
     def _curriculum(state: GameState, done: jax.Array, params: EnvParams) -> GameState:
