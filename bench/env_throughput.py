@@ -168,8 +168,6 @@ def main() -> None:
                     help="XLA CPU devices for ours (default: one per core); batches that are not a multiple of it "
                          "run on one device. Ours is measured on one device and, when this is > 1, on all of them")
     args = ap.parse_args()
-    if args.vmas_worker is None:
-        devices = par.use_host_devices(args.devices)   # before JAX's first computation
     if args.vmas_worker is not None:
         try:
             import torch
@@ -179,6 +177,8 @@ def main() -> None:
         v = bench_vmas(args.vmas_worker, args.seconds, args.vmas_warmup, args.vmas_red_ai, args.vmas_match_rate)
         print(json.dumps({"vmas_env_steps_per_s": v}))
         return
+
+    devices = par.use_host_devices(args.devices)   # before JAX's first computation
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}")

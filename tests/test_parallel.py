@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import textwrap
@@ -53,7 +54,7 @@ SHARDED_SCRIPT = textwrap.dedent("""
 
 def test_sharded_reset_and_step_equal_the_unsharded_ones():
     run = subprocess.run([sys.executable, "-c", SHARDED_SCRIPT], capture_output=True, text=True, timeout=600,
-                         env={**__import__("os").environ, "XLA_FLAGS": "", "JAX_PLATFORMS": "cpu"})
+                         env={**os.environ, "XLA_FLAGS": "", "JAX_PLATFORMS": "cpu"})
     assert run.returncode == 0, run.stdout + run.stderr
     assert run.stdout.strip().endswith("OK")
 
