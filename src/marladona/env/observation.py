@@ -136,6 +136,8 @@ def add_noise(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp
     """Uniform noise of amplitude ``pos_amp`` on positions / sin / cos and ``vel_amp`` on velocities; field info
     and counts are exact. Absent neighbours and inactive slots (``active [B, A]`` False) stay exactly zero.
     ``key``: one key per game ``[B]``. With both amplitudes zero (the critic's default) nothing is drawn."""
+    if isinstance(pos_amp, (int, float)) and isinstance(vel_amp, (int, float)):
+        return obs if pos_amp == 0 and vel_amp == 0 else _noisy(obs, active, key, pos_amp, vel_amp)
     silent = (jnp.asarray(pos_amp) == 0) & (jnp.asarray(vel_amp) == 0)
     return jax.lax.cond(silent, lambda: obs, lambda: _noisy(obs, active, key, pos_amp, vel_amp))
 
