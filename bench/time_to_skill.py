@@ -108,6 +108,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--static-share", type=float, default=TrainConfig().static_share,
                     help="share of the training games whose red team stands still (TrainConfig.static_share)")
+    ap.add_argument("--num-epochs", type=int, default=TrainConfig().ppo.num_epochs,
+                    help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
     ap.add_argument("--eval-games", type=int, default=200)
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
@@ -118,6 +120,7 @@ def main() -> None:
         return
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
                          static_share=args.static_share,
+                         ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

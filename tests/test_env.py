@@ -581,3 +581,66 @@ def test_reset_of_the_ended_games_only_equals_resetting_all(ended):
     assert (np.delete(np.asarray(out_b[0].time), ended) == np.delete(np.asarray(state.time), ended) + 1).all()
     for x, y in zip(jax.tree.leaves(out_a), jax.tree.leaves(out_b), strict=True):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-6)
+
+
+# --- elementwise trigonometry (frames.sincos / frames.arctan2) and the carried yaw sine and cosine ---------
+def test_sincos_matches_the_exact_values():
+    x = np.concatenate([np.linspace(-1e4, 1e4, 400_001), np.linspace(-7.0, 7.0, 400_001),
+                        [0.0, -0.0, np.pi, -np.pi, 0.5 * np.pi, 0.25 * np.pi, 1e-30]]).astype(np.float32)
+    s, c = jax.jit(frames.sincos)(x)
+    exact = x.astype(np.float64)
+    assert np.max(np.abs(np.asarray(s, np.float64) - np.sin(exact))) < 1e-7
+    assert np.max(np.abs(np.asarray(c, np.float64) - np.cos(exact))) < 1e-7
+    assert np.asarray(s)[-1] == np.float32(1e-30)        # no flush of tiny angles
+
+
+def test_arctan2_matches_the_exact_values_in_every_octant():
+    rng = np.random.default_rng(0)
+    scale = rng.choice([1e-3, 1.0, 1e3], (2, 400_000))
+    y, x = (rng.normal(size=(2, 400_000)) * scale).astype(np.float32)
+    axes_y = np.array([0, 0, 1, -1, 1, -1, 1, -1, 0], np.float32)   # the axes, the diagonals, the origin
+    axes_x = np.array([1, -1, 0, 0, 1, 1, -1, -1, 0], np.float32)
+    y, x = np.concatenate([y, axes_y]), np.concatenate([x, axes_x])
+    got = np.asarray(jax.jit(frames.arctan2)(y, x), np.float64)
+    err = np.abs(got - np.arctan2(y.astype(np.float64), x.astype(np.float64)))
+    assert np.max(np.minimum(err, 2 * np.pi - err)) < 3e-7
+    assert got[-1] == 0.0
+
+
+def test_carried_yaw_sine_and_cosine_follow_the_yaw():
+    """The substep rotates a carried sin/cos of the yaw instead of recomputing it: after many substeps at the
+    yaw-rate limit and beyond, it still equals the sine and cosine of the integrated yaw; without a carried
+    pair in, none comes out and the motion is the same."""
+    from marladona.env import physics
+
+    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=3))
+    params = env.default_params
+    a, b = env.num_agents, 64
+    rng = np.random.default_rng(1)
+    f = lambda *shape: jnp.asarray(rng.uniform(-1, 1, shape), jnp.float32)          # noqa: E731
+    bodies = physics.Bodies(x=3 * f(a, b), y=2 * f(a, b), th=3 * f(a, b), vx=f(a, b), vy=f(a, b), w=f(a, b),
+                            bx=f(b), by=f(b), bvx=f(b), bvy=f(b))
+    zeros = jnp.zeros((a, b))
+    cmd = physics.Commands(vx=f(a, b), vy=f(a, b), w=6.0 * f(a, b), kx=zeros, ky=zeros, ext=zeros > 0,
+                           ext_vx=zeros, ext_vy=zeros, ext_w=zeros)
+    geo = physics.Geometry(hl=jnp.full(b, 4.5), hw=jnp.full(b, 3.0), ghw=jnp.full(b, 1.3))
+    active, damping = jnp.ones((a, b), bool), jnp.full(b, 0.5)
+    params = params.replace(max_yaw_rate=6.0)
+
+    @functools.partial(jax.jit, static_argnums=1)
+    def run(bodies, substeps):
+        def body(_, pair):
+            carried, plain = pair
+            return (physics.substep(carried, cmd, active, damping, geo, params, 2),
+                    physics.substep(plain, cmd, active, damping, geo, params, 2))
+        return jax.lax.fori_loop(0, substeps, body, (physics.with_trig(bodies), bodies))
+
+    carried, plain = run(bodies, 200)                                   # 50 control steps, no re-derivation
+    assert plain.sin is None and plain.cos is None
+    assert np.max(np.abs(np.asarray(carried.w))) > 4.0                 # the agents really turned fast
+    s, c = frames.sincos(carried.th)
+    np.testing.assert_allclose(carried.sin, s, atol=2e-5)
+    np.testing.assert_allclose(carried.cos, c, atol=2e-5)
+    carried, plain = run(bodies, 8)           # two control steps (contacts make longer runs diverge by rounding)
+    for name in ("x", "y", "th", "vx", "vy", "w", "bx", "by"):
+        np.testing.assert_allclose(getattr(carried, name), getattr(plain, name), atol=1e-5, err_msg=name)

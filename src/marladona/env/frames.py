@@ -23,6 +23,57 @@ def wrap_angle(a: jax.Array) -> jax.Array:
     return a - (2 * jnp.pi) * jnp.floor((a + jnp.pi) * (0.5 / jnp.pi))
 
 
+# Cody-Waite split of pi/2 (the first part has 8 significant bits, so k * part is exact for |k| < 2^16) and the
+# minimax polynomials of single-precision sin and cos on [-pi/4, pi/4] (Cephes sinf / cosf).
+_PIO2 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)
+_SIN = (-1.9515295891e-4, 8.3321608736e-3, -1.6666654611e-1)
+_COS = (2.443315711809948e-5, -1.388731625493765e-3, 4.166664568298827e-2)
+
+
+def sincos(a: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """``(sin a, cos a)`` in single precision, within 1e-7 of the exact values for ``|a| < 1e4`` (tested;
+    XLA's own are within 4e-8).
+
+    Written with multiply-adds and one rounding so that XLA vectorises it: on a CPU, XLA's own ``sin`` and
+    ``cos`` cost about 15x an addition per element and made up a quarter of an environment step (measured in
+    docs/performance.md). The angle is reduced to ``r`` in [-pi/4, pi/4] around the nearest multiple ``k`` of
+    pi/2; the quadrant ``k mod 4`` then picks and signs the two polynomials."""
+    a = jnp.asarray(a, jnp.float32)
+    k = jnp.round(a * np.float32(2.0 / np.pi))
+    r = ((a - k * _PIO2[0]) - k * _PIO2[1]) - k * _PIO2[2]
+    z = r * r
+    s = ((_SIN[0] * z + _SIN[1]) * z + _SIN[2]) * z * r + r
+    c = ((_COS[0] * z + _COS[1]) * z + _COS[2]) * z * z - 0.5 * z + 1.0
+    q = k - 4.0 * jnp.floor(k * 0.25)                         # k mod 4, in {0, 1, 2, 3}
+    swap = (q == 1.0) | (q == 3.0)
+    sin = jnp.where(swap, c, s)
+    cos = jnp.where(swap, s, c)
+    return jnp.where(q >= 2.0, -sin, sin), jnp.where((q == 1.0) | (q == 2.0), -cos, cos)
+
+
+_ATAN = (8.05374449538e-2, -1.38776856032e-1, 1.99777106478e-1, -3.33329491539e-1)   # Cephes atanf
+_TAN_PI_8 = 0.4142135623730950
+
+
+def arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
+    """``atan2(y, x)`` in single precision, within 3e-7 rad of the exact value (tested), and 0 at the origin.
+
+    Multiply-adds and selects, for the reason given in :func:`sincos` (XLA's own ``atan2`` costs about 45x an
+    addition per element on a CPU). ``|y| / |x|`` or its inverse, whichever is at most 1, is reduced once more
+    around 1 (``(t - 1) / (t + 1)``, offset pi/4) above tan(pi/8); the octant then restores the angle."""
+    ax, ay = jnp.abs(x), jnp.abs(y)
+    hi, lo = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
+    t = lo / jnp.where(hi > 0, hi, 1.0)                          # in [0, 1]
+    big = t > _TAN_PI_8
+    u = jnp.where(big, (t - 1.0) / (t + 1.0), t)
+    z = u * u
+    r = (((_ATAN[0] * z + _ATAN[1]) * z + _ATAN[2]) * z + _ATAN[3]) * z * u + u
+    r = jnp.where(big, r + 0.25 * np.pi, r)
+    r = jnp.where(ay > ax, 0.5 * np.pi - r, r)
+    r = jnp.where(x < 0, np.pi - r, r)
+    return jnp.where(y < 0, -r, r)
+
+
 def team_sign(num_agents: int) -> np.ndarray:
     """``[A]`` float: +1 for blue slots, -1 for red slots."""
     m = num_agents // 2

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from marladona.config import EnvConfig
-from marladona.env.frames import team_sign
+from marladona.env.frames import sincos, team_sign
 from marladona.env.params import EnvParams
 from marladona.env.state import LOCAL_OBS_DIM, AgentObs
 
@@ -31,6 +31,7 @@ class ObsInputs(NamedTuple):
     hl: jax.Array         # [B]
     hw: jax.Array         # [B]
     ghw: jax.Array        # [B]
+    yaw_trig: tuple | None = None  # (sin, cos) of pose's yaw, [B, A] each, when already known (else computed)
 
 
 def _neighbour_tables(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -64,8 +65,9 @@ def clean_observation(x: ObsInputs, config: EnvConfig, params: EnvParams) -> Age
     cap = params.count_cap
     own_count = jnp.minimum(size[team], cap)
     opp_count = jnp.minimum(size[1 - team], cap)
+    sin_yaw, cos_yaw = sincos(yaw) if x.yaw_trig is None else (x.yaw_trig[0].T, x.yaw_trig[1].T)
     local = jnp.stack([
-        sign * px / hl, sign * py / hw, sign * jnp.sin(yaw), sign * jnp.cos(yaw),
+        sign * px / hl, sign * py / hw, sign * sin_yaw, sign * cos_yaw,
         sign * vx, sign * vy, w,
         sign * bx / hl * ones, sign * by / hw * ones, sign * bvx * ones, sign * bvy * ones,
         ghw / hw * ones, -ghw / hw * ones, hl / params.ref_half_length * ones, hw / params.ref_half_width * ones,
@@ -76,7 +78,10 @@ def clean_observation(x: ObsInputs, config: EnvConfig, params: EnvParams) -> Age
     # --- neighbours ---------------------------------------------------------------------------------
     hist = jnp.concatenate([x.pose[:, None], x.pose_hist], axis=1)       # [B, H, A, 3]
     hx, hy, hth = (jnp.moveaxis(hist[..., c], 0, -1) for c in range(3))  # [H, A, B]
-    feat = jnp.stack([hx / hl, hy / hw, jnp.sin(hth), jnp.cos(hth)], 1)  # [H, 4, A, B] (blue frame)
+    sin_past, cos_past = sincos(hth[1:])                                 # hth[0] is the current yaw
+    sin_h = jnp.concatenate([sin_yaw[None], sin_past])
+    cos_h = jnp.concatenate([cos_yaw[None], cos_past])
+    feat = jnp.stack([hx / hl, hy / hw, sin_h, cos_h], 1)                # [H, 4, A, B] (blue frame)
     feat = feat.reshape(-1, a, feat.shape[-1])                           # [4H, A, B]
     mates_tab, opps_tab = _neighbour_tables(config)
 

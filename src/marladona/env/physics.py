@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from marladona.env.frames import wrap_angle
+from marladona.env.frames import sincos, wrap_angle
 from marladona.env.params import EnvParams
 
 SPECULATIVE_MARGIN = 0.05
@@ -45,6 +45,8 @@ class Bodies(NamedTuple):
     by: jax.Array   # [B]
     bvx: jax.Array  # [B]
     bvy: jax.Array  # [B]
+    sin: jax.Array | None = None  # [A, B] sin(th), cos(th): carried through the substeps of a control step
+    cos: jax.Array | None = None  # (computed from th when None; see :func:`substep`)
 
 
 class Geometry(NamedTuple):
@@ -72,17 +74,30 @@ class Commands(NamedTuple):
 def kickable(bodies: Bodies, active: jax.Array, params: EnvParams) -> jax.Array:
     """``[A, B]`` bool: the ball centre lies in the agent's kickable area (front, within ``kick_radius``,
     within ``kick_half_width`` laterally)."""
+    s, c = sincos(bodies.th)
+    return _kickable(bodies, c, s, active, params)
+
+
+def _kickable(bodies: Bodies, c: jax.Array, s: jax.Array, active: jax.Array, params: EnvParams) -> jax.Array:
+    """:func:`kickable` given the agents' ``cos`` and ``sin`` of yaw ``c``, ``s`` (computed once per substep)."""
     dx = bodies.bx[None] - bodies.x
     dy = bodies.by[None] - bodies.y
-    c, s = jnp.cos(bodies.th), jnp.sin(bodies.th)
     xb = c * dx + s * dy
     yb = -s * dx + c * dy
     return active & (dx * dx + dy * dy < params.kick_radius ** 2) & (xb > 0) & (jnp.abs(yb) < params.kick_half_width)
 
 
+def with_trig(b: Bodies) -> Bodies:
+    """``b`` with ``sin`` / ``cos`` of the yaw filled in (computed from ``th`` if absent)."""
+    if b.sin is not None and b.cos is not None:
+        return b
+    s, c = sincos(b.th)
+    return b._replace(sin=s, cos=c)
+
+
 def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array, params: EnvParams) -> Bodies:
     dt = params.dt
-    c, s = jnp.cos(b.th), jnp.sin(b.th)
+    s, c = b.sin, b.cos
     # World-frame velocity command; the body-frame P controller equals k * (R v_cmd - v) in the world frame.
     cvx = c * cmd.vx - s * cmd.vy
     cvy = s * cmd.vx + c * cmd.vy
@@ -98,7 +113,7 @@ def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Arra
     vy = jnp.where(active, vy, 0.0)
     w = jnp.where(active, w, 0.0)
     # Kick: force toward the commanded ball velocity while the ball is kickable.
-    kick = kickable(b, active & ~cmd.ext, params)
+    kick = _kickable(b, c, s, active & ~cmd.ext, params)
     kvx = c * cmd.kx - s * cmd.ky
     kvy = s * cmd.kx + c * cmd.ky
     gain = params.kick_gain / params.ball_mass * dt
@@ -239,13 +254,32 @@ def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParam
 
 def substep(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Array, geo: Geometry,
             params: EnvParams, iterations: int) -> Bodies:
-    """Advance the bodies by one physics substep ``params.dt``."""
-    b = _actuate(b, cmd, active, ball_damping, params)
+    """Advance the bodies by one physics substep ``params.dt``.
+
+    The yaw's sine and cosine are carried in ``b.sin`` / ``b.cos``: computed from ``th`` when absent, then
+    rotated by each substep's yaw increment ``d = dt * w`` (a short series, exact in single precision for
+    ``|d| < 0.3``, i.e. yaw rates below 15 rad/s; the yaw-rate limit is 2.5). Trigonometric functions cost
+    about 15 elementwise operations each on a CPU; this leaves one evaluation per control step. The result has
+    the structure of ``b``: without a carried sine and cosine in, none comes out."""
+    carried = b.sin is not None and b.cos is not None
+    b = _actuate(with_trig(b), cmd, active, ball_damping, params)
     b = _solve_contacts(b, active, geo, params, iterations)
     dt = params.dt
-    th = b.th + dt * b.w
-    th = wrap_angle(th)
-    return b._replace(x=b.x + dt * b.vx, y=b.y + dt * b.vy, th=th, bx=b.bx + dt * b.bvx, by=b.by + dt * b.bvy)
+    d = dt * b.w
+    th = wrap_angle(b.th + d)
+    b = b._replace(x=b.x + dt * b.vx, y=b.y + dt * b.vy, th=th, bx=b.bx + dt * b.bvx, by=b.by + dt * b.bvy)
+    if not carried:
+        return b._replace(sin=None, cos=None)
+    sd, cd = _small_sincos(d)
+    return b._replace(sin=b.sin * cd + b.cos * sd, cos=b.cos * cd - b.sin * sd)
+
+
+def _small_sincos(d: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Taylor series of ``(sin d, cos d)`` to degree 7 / 8: error below ``|d|^9 / 9!`` (5e-11 for 0.3)."""
+    z = d * d
+    s = d * (1.0 - z / 6.0 * (1.0 - z / 20.0 * (1.0 - z / 42.0)))
+    c = 1.0 - z / 2.0 * (1.0 - z / 12.0 * (1.0 - z / 30.0 * (1.0 - z / 56.0)))
+    return s, c
 
 
 def disc_remap(x: jax.Array, y: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -50,7 +50,9 @@ def ownership(pose: jax.Array, active: jax.Array, ball_pos: jax.Array, radius) -
     opponent is; the owner is that closest agent. ``pose [B, A, >=2]``, ``active [B, A]``, ``ball_pos [B, 2]``.
     """
     m = pose.shape[1] // 2
-    d = jnp.linalg.norm(pose[..., :2] - ball_pos[:, None], axis=-1)
+    dx = pose[..., 0] - ball_pos[:, 0:1]
+    dy = pose[..., 1] - ball_pos[:, 1:2]
+    d = jnp.sqrt(dx * dx + dy * dy)
     d = jnp.where(active, d, jnp.inf)
     d_blue, d_red = d[:, :m], d[:, m:]
     blue_min, red_min = d_blue.min(1), d_red.min(1)

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from marladona.env.frames import team_sign, wrap_angle
+from marladona.env.frames import arctan2, team_sign, wrap_angle
 from marladona.env.params import EnvParams
 
 
@@ -52,25 +52,27 @@ def collision(x: RewardInputs) -> jax.Array:
 def ball_to_goal(x: RewardInputs) -> jax.Array:
     """Ball velocity along the unit vector from the ball to the opponent goal centre (m/s, shared by the team)."""
     sign = jnp.asarray(team_sign(x.pose.shape[1]))                        # +1 blue attacks +x
-    goal = jnp.stack([sign[None] * x.hl[:, None], jnp.zeros_like(sign[None] * x.hl[:, None])], -1)  # [B, A, 2]
-    d = goal - x.ball_pos[:, None]
-    u = d / (jnp.linalg.norm(d, axis=-1, keepdims=True) + 1e-6)
-    return jnp.sum(u * x.ball_vel[:, None], axis=-1)
+    # Components written out: reductions over a trailing axis of 2 are slow on a CPU.
+    dx = sign[None] * x.hl[:, None] - x.ball_pos[:, 0:1]                  # [B, A]
+    dy = jnp.broadcast_to(-x.ball_pos[:, 1:2], dx.shape)
+    inv = 1.0 / (jnp.sqrt(dx * dx + dy * dy) + 1e-6)
+    return (dx * inv) * x.ball_vel[:, 0:1] + (dy * inv) * x.ball_vel[:, 1:2]
 
 
 def base_to_ball(x: RewardInputs) -> jax.Array:
     """Agent velocity toward the ball (m/s), only while the agent's team does not own the ball (individual)."""
-    d = x.ball_pos[:, None] - x.pose[..., :2]
-    u = d / (jnp.linalg.norm(d, axis=-1, keepdims=True) + 1e-6)
-    v = jnp.sum(u * x.vel[..., :2], axis=-1)
+    dx = x.ball_pos[:, 0:1] - x.pose[..., 0]
+    dy = x.ball_pos[:, 1:2] - x.pose[..., 1]
+    inv = 1.0 / (jnp.sqrt(dx * dx + dy * dy) + 1e-6)
+    v = (dx * inv) * x.vel[..., 0] + (dy * inv) * x.vel[..., 1]
     team = _agent_team(x.pose.shape[1])
     return jnp.where(x.owner_team[:, None] == team[None], 0.0, v)
 
 
 def ball_direction(x: RewardInputs, std) -> jax.Array:
     """exp(-(bearing to the ball / std)^2): rewards facing the ball (individual)."""
-    d = x.ball_pos[:, None] - x.pose[..., :2]
-    bearing = wrap_angle(jnp.arctan2(d[..., 1], d[..., 0]) - x.pose[..., 2])
+    bearing = wrap_angle(arctan2(x.ball_pos[:, 1:2] - x.pose[..., 1], x.ball_pos[:, 0:1] - x.pose[..., 0])
+                         - x.pose[..., 2])
     return jnp.exp(-((bearing / std) ** 2))
 
 

@@ -195,11 +195,11 @@ class SoccerEnv:
                                    params.noise_vel_critic)
         return Observation(actor=actor, critic=critic)
 
-    def _clean_obs(self, state: GameState, params: EnvParams) -> AgentObs:
+    def _clean_obs(self, state: GameState, params: EnvParams, yaw_trig=None) -> AgentObs:
         hl, hw, ghw = spawn.field_geometry(params, state.field_level)
         x = obs_lib.ObsInputs(pose=state.pose, vel=state.vel, pose_hist=state.pose_hist, ball_pos=state.ball_pos,
                               ball_vel=state.ball_vel, active=state.active, team_size=state.team_size,
-                              hl=hl, hw=hw, ghw=ghw)
+                              hl=hl, hw=hw, ghw=ghw, yaw_trig=yaw_trig)
         return obs_lib.clean_observation(x, self.config, params)
 
     # ----------------------------------------------------------------------------------------------------
@@ -260,7 +260,7 @@ class SoccerEnv:
 
         ruling0 = referee.BallRuling(goal=jnp.full((batch,), referee.NO_GOAL, jnp.int32),
                                      out=jnp.zeros((batch,), jnp.int32))
-        bodies, ruling = jax.lax.fori_loop(0, cfg.substeps, sub, (bodies, ruling0))
+        bodies, ruling = jax.lax.fori_loop(0, cfg.substeps, sub, (physics.with_trig(bodies), ruling0))
         pose = jnp.stack([bodies.x.T, bodies.y.T, bodies.th.T], -1)
         vel = jnp.stack([bodies.vx.T, bodies.vy.T, bodies.w.T], -1)
         pose = jnp.where(state.active[..., None], pose, state.pose)
@@ -298,7 +298,7 @@ class SoccerEnv:
                                 stats=stats)
         done = terminated | truncated
         stepped = self._curriculum(stepped, done, params)
-        final_obs = self._clean_obs(stepped, params)
+        final_obs = self._clean_obs(stepped, params, yaw_trig=(bodies.sin.T, bodies.cos.T))
         if cfg.auto_reset:
             new_state, clean = self._auto_reset(k_reset, stepped, final_obs, done, params)
         else:
