@@ -161,8 +161,10 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     inc_abs = jnp.asarray(np.abs(inc_np))
     dx = px[pj] - px[pi]
     dy = py[pj] - py[pi]
-    dist = jnp.sqrt(dx * dx + dy * dy + 1e-12)
-    nx, ny = dx / dist, dy / dist
+    d2 = dx * dx + dy * dy + 1e-12
+    inv_dist = jax.lax.rsqrt(d2)
+    dist = d2 * inv_dist
+    nx, ny = dx * inv_dist, dy * inv_dist
     ri, rj = radius[pi], radius[pj]
     sep = dist - (ri + rj)
     pair = act[pi] & act[pj] & (sep < SPECULATIVE_MARGIN)
@@ -181,10 +183,12 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     wall_y = (geo.hw + params.wall_margin)[None]
     pdx = px - sx * geo.hl[None]
     pdy = py - sy * geo.ghw[None]
-    pdist = jnp.sqrt(pdx * pdx + pdy * pdy + 1e-12)
+    pd2 = pdx * pdx + pdy * pdy + 1e-12
+    inv_pdist = jax.lax.rsqrt(pd2)
+    pdist = pd2 * inv_pdist
     zeros = jnp.zeros_like(px)
-    s_nx = jnp.stack([-sx, zeros, pdx / pdist])
-    s_ny = jnp.stack([zeros, -sy, pdy / pdist])
+    s_nx = jnp.stack([-sx, zeros, pdx * inv_pdist])
+    s_ny = jnp.stack([zeros, -sy, pdy * inv_pdist])
     s_sep = jnp.stack([wall_x - sx * px - radius, wall_y - sy * py - radius, pdist - radius - params.post_radius])
     s_act = act[None] & (s_sep < SPECULATIVE_MARGIN)
     s_mu = jnp.where(jnp.asarray(is_ball), params.friction_ball, params.friction_static)[None, :, None]
@@ -244,8 +248,9 @@ def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParam
     before any clamping), so the bounce does not depend on where in the substep the impact falls; the body then
     turns up to one substep's travel before touching."""
     dt = params.dt
-    gap_target = -sep / dt
-    push_target = params.contact_erp * jnp.maximum(-sep - params.contact_slop, 0.0) / dt
+    inv_dt = 1.0 / dt
+    gap_target = -sep * inv_dt
+    push_target = (params.contact_erp * inv_dt) * jnp.maximum(-sep - params.contact_slop, 0.0)
     target = jnp.where(sep >= 0, gap_target, push_target)
     closing = (sep + vn0 * dt < params.contact_slop) & (vn0 < -params.restitution_threshold)
     bounce = closing & (restitution > 0)
