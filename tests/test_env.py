@@ -644,3 +644,22 @@ def test_carried_yaw_sine_and_cosine_follow_the_yaw():
     carried, plain = run(bodies, 8)           # two control steps (contacts make longer runs diverge by rounding)
     for name in ("x", "y", "th", "vx", "vy", "w", "bx", "by"):
         np.testing.assert_allclose(getattr(carried, name), getattr(plain, name), atol=1e-5, err_msg=name)
+
+
+def test_step_observation_from_the_carried_yaw_equals_a_fresh_observation():
+    """The step's observation reuses the substeps' sine and cosine of the yaw (local features and the newest
+    neighbour history entry); it must equal ``observe`` of the same state, which computes them afresh."""
+    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=3, auto_reset=False))
+    params = env.default_params.replace(team_size_min=1, team_size_max=3)   # inactive slots included
+    b = 32
+    keys = jax.random.split(jax.random.key(3), b)
+    state, _ = jax.jit(env.reset)(keys, params)
+    step = jax.jit(env.step)
+    for t in range(6):                                                   # turning agents, growing history
+        actions = jax.random.uniform(jax.random.key(10 + t), (b, env.num_agents, 5), minval=-1.0, maxval=1.0)
+        state, obs, *_ = step(keys, state, actions, params)
+    fresh = jax.jit(env.observe)(keys, state, params)
+    assert np.ptp(np.asarray(state.pose[..., 2])) > 1.0
+    for name in ("local", "mates", "opps", "mates_mask", "opps_mask"):
+        np.testing.assert_allclose(np.asarray(getattr(obs.critic, name), np.float32),
+                                   np.asarray(getattr(fresh.critic, name), np.float32), atol=2e-6, err_msg=name)
