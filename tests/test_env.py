@@ -338,6 +338,17 @@ def test_curricula_move_levels_by_the_game_outcome(env3):
     narrow = params.replace(field_level_min=2)
     new, *_ = step(keys(64, 1), _curriculum_batch(env3, narrow, top), zero_actions(env3, 64), narrow)
     assert set(np.asarray(new.field_level).tolist()) == {2, 3}
+    # field_top_stay: that share of the top-level winners stays at the top, the rest is drawn as before.
+    top = [(3, 10, "blue")] * 2000
+    batch = _curriculum_batch(env3, params, top)
+    for stay in (0.0, 0.5, 1.0):
+        p = params.replace(field_top_stay=stay)
+        new, *_ = step(keys(2000, 2), batch, zero_actions(env3, 2000), p)
+        levels = np.asarray(new.field_level)
+        counts = np.bincount(levels, minlength=4) / 2000
+        np.testing.assert_allclose(counts, [(1 - stay) / 4] * 3 + [stay + (1 - stay) / 4], atol=0.04)
+    with pytest.raises(ValueError, match="field_top_stay"):
+        params.replace(field_top_stay=1.5).validate(env3.config)
     # Off (the environment's default): every game keeps its levels.
     off = env3.default_params.replace(ball_level_min=0)
     new, *_ = step(keys(len(games)), _curriculum_batch(env3, off, games), zero_actions(env3, len(games)), off)

@@ -81,6 +81,10 @@ class EnvParams:
     ends, its next game is one level up after a blue win, one down after a loss, the same after a draw, within
     ``[field_level_min, field_level_max]``; a win at the top level sends the game to a level drawn uniformly in
     that range (so that easy levels are not forgotten). Off: a game keeps its level."""
+    field_top_stay: float = 0.0
+    """Probability that a win at the top field level keeps the next game at the top level instead of drawing
+    its level uniformly (0: always draw, legged_gym's rule; 1: a game leaves the top level only by a loss).
+    With 0, once most games are won about half of them are played below the top level."""
     # --- bodies -----------------------------------------------------------------------------------------
     agent_radius: float = 0.1
     """Agent disc radius (m)."""
@@ -228,6 +232,7 @@ class EnvParams:
         check_range("EnvParams.wall_margin", self.wall_margin, 2 * self.agent_radius + 0.01, 10.0)
         check_int("EnvParams.field_level_min", self.field_level_min, 0, self.num_levels - 1)
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
+        check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
         for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass", "dt",
                      "max_speed_forward", "max_speed_backward", "max_speed_lateral", "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",

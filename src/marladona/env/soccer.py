@@ -123,7 +123,13 @@ class SoccerEnv:
         if field_level is None:
             field_level = drawn_field
         field_level = jnp.asarray(field_level, jnp.int32)
-        field_level = jnp.where(field_level < 0, drawn_field, field_level)    # -1: draw (curriculum wrap-around)
+        # -1: the curriculum's wrap-around after a win at the top level. It stays at the top with probability
+        # field_top_stay, else draws a level; one uniform number serves both (rescaled, the same draw for 0).
+        stay = params.field_top_stay
+        u_wrap = jnp.clip((u[-3] - stay) / jnp.maximum(1.0 - stay, 1e-6), 0.0, 1.0)
+        wrapped = jnp.where(u[-3] < stay, params.field_level_max,
+                            spawn.uniform_int(u_wrap, params.field_level_min, params.field_level_max))
+        field_level = jnp.where(field_level < 0, wrapped, field_level)
         if ball_level is None:
             ball_level = spawn.uniform_int(u[-4], params.ball_level_min, params.ball_level_max)
         team_size = jnp.asarray(team_size, jnp.int32)
