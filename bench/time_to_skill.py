@@ -23,10 +23,11 @@ import json
 import time
 from pathlib import Path
 
+import marladona.parallel as par
 from marladona.evaluate.games import evaluate_policy
 from marladona.train import checkpoint as ckpt_lib
-from marladona.train.config import TrainConfig, config_from_dict
-from marladona.train.runner import read_metrics, save_run_checkpoint, train
+from marladona.train.config import TrainConfig
+from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
 
 CURVE = "time_to_skill.jsonl"
 
@@ -68,7 +69,7 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float):
 
 
 def _saved_config(run_dir: Path) -> TrainConfig:
-    return config_from_dict(TrainConfig, json.loads((run_dir / "config.json").read_text()))
+    return load_run_config(run_dir)
 
 
 def _rank(row: dict) -> tuple:
@@ -110,17 +111,24 @@ def main() -> None:
                     help="share of the training games whose red team stands still (TrainConfig.static_share)")
     ap.add_argument("--num-epochs", type=int, default=TrainConfig().ppo.num_epochs,
                     help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
+    ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
+                    help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
+    ap.add_argument("--devices", type=int, default=TrainConfig().devices,
+                    help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
     ap.add_argument("--eval-games", type=int, default=200)
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
     ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
     args = ap.parse_args()
+    if args.devices != 1:
+        par.use_host_devices(args.devices or None)  # XLA CPU devices, before JAX's first computation
     if args.export_only:
         print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
         return
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
-                         static_share=args.static_share,
+                         static_share=args.static_share, devices=args.devices,
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
+                         env_params=TrainConfig().env_params.replace(field_top_stay=args.field_top_stay),
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

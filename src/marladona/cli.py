@@ -52,8 +52,9 @@ class EvaluateArgs:
 def _train(argv: list[str]) -> int:
     import tyro
 
-    from marladona.train.config import TrainConfig, config_from_dict
-    from marladona.train.runner import train
+    from marladona.parallel import use_host_devices
+    from marladona.train.config import TrainConfig
+    from marladona.train.runner import load_run_config, train
 
     default = TrainConfig()
     resume = _option_value(argv, "--resume")
@@ -65,11 +66,16 @@ def _train(argv: list[str]) -> int:
             print(f"marladona train: --resume {resume}: no config.json there (not a run directory)",
                   file=sys.stderr)
             return 2
-        default = config_from_dict(TrainConfig, json.loads(path.read_text()))
+        default = load_run_config(resume)
     config = tyro.cli(TrainConfig, args=argv, default=default, prog="marladona train",
                       description="Train the blue team with PPO against an adversary (red).")
     if resume is not None:
         config = dataclasses.replace(config, resume=resume)
+    if config.devices != 1:
+        try:  # on a CPU: as many XLA devices as asked for, or one per core (before JAX's first computation)
+            use_host_devices(config.devices or None)
+        except RuntimeError:
+            pass  # JAX already runs in this process (called from Python): train() checks the devices it has
     _, run_dir = train(config)
     print(f"run directory: {run_dir}")
     return 0

@@ -100,6 +100,13 @@ class TrainConfig:
     """Seed of every random draw of the run (initial parameters, games, actions, minibatches)."""
     num_envs: int = 512
     """Parallel games."""
+    devices: int = 0
+    """Devices the games and the update are split over (data-parallel PPO: each device plays ``num_envs /
+    devices`` games and the devices' gradients are summed); 0 = every local device (as many as divide
+    ``num_envs``): all GPUs, or on a CPU one XLA device per core (``marladona train`` splits the host first;
+    1.13-1.15x one device on 2 cores, docs/performance.md). The numbers depend on the count (each device
+    draws its own games), so the run records it and a resume keeps it; pass 1 for results that do not depend
+    on the machine's core count."""
     adversary: str = "bot"
     """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
     static_share: float = 0.25
@@ -126,6 +133,10 @@ class TrainConfig:
         check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)
         check_int("TrainConfig.seed", self.seed, 0, 2**31 - 1)
         check_int("TrainConfig.num_envs", self.num_envs, 1, 10_000_000)
+        check_int("TrainConfig.devices", self.devices, 0, 4096)
+        if self.devices and self.num_envs % self.devices:
+            raise ValueError(f"TrainConfig.num_envs={self.num_envs} is not a multiple of TrainConfig.devices="
+                             f"{self.devices}; every device must get as many games")
         check_range("TrainConfig.static_share", self.static_share, 0.0, 1.0)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)

@@ -115,9 +115,14 @@ def blue_slots(tree: Any, num_blue: int) -> Any:
     return jax.tree.map(lambda x: x[:, :num_blue], tree)
 
 
-def masked_mean(x: jax.Array, weight: jax.Array) -> jax.Array:
-    """``sum(x * w) / max(sum(w), 1)`` over all elements."""
-    return jnp.sum(x * weight) / jnp.maximum(jnp.sum(weight), 1.0)
+def psum(x: Any, axis_name: str | None) -> Any:
+    """``x`` summed over the devices of ``axis_name`` (data-parallel training); ``x`` itself without one."""
+    return x if axis_name is None else jax.lax.psum(x, axis_name)
+
+
+def masked_mean(x: jax.Array, weight: jax.Array, axis_name: str | None = None) -> jax.Array:
+    """``sum(x * w) / max(sum(w), 1)`` over all elements (of every device of ``axis_name``)."""
+    return psum(jnp.sum(x * weight), axis_name) / jnp.maximum(psum(jnp.sum(weight), axis_name), 1.0)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -287,12 +292,15 @@ def mirror_batch(batch: Batch) -> Batch:
 
 def update_minibatch(params: Params, opt_state: Any, learning_rate: jax.Array, batch: Batch, *,
                      network: ActorCritic, optimizer: optax.GradientTransformation, config: PPOConfig,
-                     chunk_rows: int | None = None) -> tuple[Params, Any, jax.Array, dict[str, jax.Array]]:
+                     chunk_rows: int | None = None, axis_name: str | None = None
+                     ) -> tuple[Params, Any, jax.Array, dict[str, jax.Array]]:
     """One gradient step: loss and gradient, learning rate adapted from this minibatch's KL, Adam step.
 
     The minibatch (after mirroring, when on) is processed in chunks of ``chunk_rows`` rows (which must divide
     it) whose gradients are summed: the same gradient as one pass, with a working set that stays in the CPU
-    caches.
+    caches. With ``axis_name`` (inside ``shard_map``) each device holds its share of the minibatch: the
+    weights' totals, the gradient and the statistics are summed over the devices, so every device takes the
+    same step, the one of the whole minibatch.
     """
     kl_weight = batch.mask
     if config.mirror_augmentation:
@@ -303,8 +311,8 @@ def update_minibatch(params: Params, opt_state: Any, learning_rate: jax.Array, b
     if rows % chunk_rows:
         raise ValueError(f"chunk_rows={chunk_rows} does not divide the minibatch's {rows} rows")
     loss_fn = functools.partial(ppo_loss, network=network, config=config,
-                                norm=jnp.maximum(jnp.sum(batch.mask), 1.0),
-                                kl_norm=jnp.maximum(jnp.sum(kl_weight), 1.0))
+                                norm=jnp.maximum(psum(jnp.sum(batch.mask), axis_name), 1.0),
+                                kl_norm=jnp.maximum(psum(jnp.sum(kl_weight), axis_name), 1.0))
     grad_fn = jax.value_and_grad(lambda p, c: loss_fn(p, c[0], kl_weight=c[1]), has_aux=True)
     chunks = jax.tree.map(lambda x: x.reshape((rows // chunk_rows, chunk_rows) + x.shape[1:]),
                           (batch, kl_weight))
@@ -314,10 +322,11 @@ def update_minibatch(params: Params, opt_state: Any, learning_rate: jax.Array, b
 
     first = grad_fn(params, jax.tree.map(lambda x: x[0], chunks))
     (loss, aux), grads = jax.lax.scan(accumulate, first, jax.tree.map(lambda x: x[1:], chunks))[0]
+    (loss, aux), grads = psum(((loss, aux), grads), axis_name)
     learning_rate = adapt_learning_rate(learning_rate, aux["kl"], config)
     updates, opt_state = optimizer.update(grads, opt_state, params)
     params = optax.apply_updates(params, jax.tree.map(lambda u: -learning_rate * u, updates))
-    aux = dict(aux, total=loss, grad_norm=optax.tree.norm(grads), samples=jnp.sum(kl_weight))
+    aux = dict(aux, total=loss, grad_norm=optax.tree.norm(grads), samples=psum(jnp.sum(kl_weight), axis_name))
     return params, opt_state, learning_rate, aux
 
 
@@ -331,7 +340,7 @@ def minibatch_layout(rows: int, chunk_target: int) -> tuple[int, int]:
 
 def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learning_rate: jax.Array,
                  batch: Batch, *, network: ActorCritic, optimizer: optax.GradientTransformation,
-                 config: PPOConfig, minibatch_size: int | None = None
+                 config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None
                  ) -> tuple[Params, Any, jax.Array, dict[str, jax.Array]]:
     """One pass over the active samples of ``batch`` ``[S, ...]`` in freshly shuffled minibatches.
 
@@ -341,6 +350,10 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
     ``ceil(S / num_minibatches)``, which always gives exactly ``num_minibatches`` steps. The trainer passes the
     expected number of active samples per minibatch (plus a small margin), so that the usual ``n`` is still
     ``num_minibatches`` while about a third less is computed for the default 1-3 player teams.
+
+    With ``axis_name`` every device shuffles and splits its own samples; the devices take the same number of
+    steps (the largest ``n`` of any device), each step on the union of their minibatches
+    (:func:`update_minibatch`).
 
     Returns the new ``(params, opt_state, learning_rate)`` and the mean statistics of the minibatch steps
     (``minibatches`` and ``samples``, the summed weight of the minibatches, are totals).
@@ -357,6 +370,8 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
             [x, jnp.zeros((size_total - size,) + x.shape[1:], x.dtype)]), shuffled)
     n_active = jnp.sum(active.astype(jnp.int32))
     n_minibatches = jnp.maximum(config.num_minibatches, -(-n_active // rows))
+    if axis_name is not None:
+        n_minibatches = jax.lax.pmax(n_minibatches, axis_name)
     share = -(-n_active // n_minibatches)
 
     def body(carry):
@@ -369,7 +384,7 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
         minibatch = minibatch.replace(mask=minibatch.mask * mine)
         params, opt_state, learning_rate, aux = update_minibatch(
             params, opt_state, learning_rate, minibatch, network=network, optimizer=optimizer, config=config,
-            chunk_rows=chunk_rows)
+            chunk_rows=chunk_rows, axis_name=axis_name)
         sums = jax.tree.map(jnp.add, sums, aux)
         return i + 1, params, opt_state, learning_rate, sums
 
@@ -385,8 +400,9 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
 _AUX_KEYS = ("surrogate", "value", "entropy", "kl", "clip_fraction", "total", "grad_norm", "samples")
 
 
-def make_batch(transitions: Transitions, config: PPOConfig) -> Batch:
-    """GAE over the rollout, advantage normalisation over the active samples, and flattening to samples."""
+def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | None = None) -> Batch:
+    """GAE over the rollout, advantage normalisation over the active samples (of every device of
+    ``axis_name``), and flattening to samples."""
     done_shape = transitions.terminated.shape + (1,) * (transitions.reward.ndim - transitions.terminated.ndim)
     advantages, returns = compute_gae(
         transitions.reward, transitions.value, transitions.next_value,
@@ -394,8 +410,8 @@ def make_batch(transitions: Transitions, config: PPOConfig) -> Batch:
         config.gamma, config.gae_lambda)
     weight = transitions.mask.astype(jnp.float32)
     if config.normalize_advantages:
-        mean = masked_mean(advantages, weight)
-        std = jnp.sqrt(masked_mean(jnp.square(advantages - mean), weight))
+        mean = masked_mean(advantages, weight, axis_name)
+        std = jnp.sqrt(masked_mean(jnp.square(advantages - mean), weight, axis_name))
         advantages = (advantages - mean) / (std + 1e-8)
     lead = transitions.mask.ndim
     flat = lambda x: x.reshape((-1,) + x.shape[lead:])
@@ -420,38 +436,48 @@ def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: Act
 
 
 def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorCritic, adversary: Callable,
-                config: PPOConfig, minibatch_size: int | None = None) -> tuple[TrainState, dict[str, jax.Array]]:
+                config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None
+                ) -> tuple[TrainState, dict[str, jax.Array]]:
     """One training iteration: rollout, GAE, ``num_epochs`` update epochs. Returns the new state and metrics
-    (game sums of :func:`rollout` plus ``loss/*`` means over all minibatch steps and ``train/learning_rate``)."""
+    (game sums of :func:`rollout` plus ``loss/*`` means over all minibatch steps and ``train/learning_rate``).
+
+    With ``axis_name`` it runs inside ``shard_map`` (:func:`make_train_epoch` with ``devices > 1``): every
+    device plays its share of the games with its own rollout and shuffle keys (the run key folded with the
+    device index), and the update sums gradients over the devices, so the parameters stay identical on all."""
     optimizer = make_optimizer(config)
     key, key_rollout, key_update = jax.random.split(state.key, 3)
+    if axis_name is not None:
+        device = jax.lax.axis_index(axis_name)
+        key_rollout, key_update = jax.random.fold_in(key_rollout, device), jax.random.fold_in(key_update, device)
     env_state, obs, transitions, stats = rollout(
         key_rollout, state.params, state.env_state, state.obs, env_params, env=env, network=network,
         adversary=adversary, num_steps=config.num_steps)
-    batch = make_batch(transitions, config)
+    batch = make_batch(transitions, config, axis_name)
 
     def epoch(carry, key_shuffle):
         params, opt_state, learning_rate = carry
         params, opt_state, learning_rate, aux = update_epoch(
             key_shuffle, params, opt_state, learning_rate, batch, network=network, optimizer=optimizer,
-            config=config, minibatch_size=minibatch_size)
+            config=config, minibatch_size=minibatch_size, axis_name=axis_name)
         return (params, opt_state, learning_rate), aux
 
     (params, opt_state, learning_rate), aux = jax.lax.scan(
         epoch, (state.params, state.opt_state, state.learning_rate),
         jax.random.split(key_update, config.num_epochs))
-    metrics = dict(stats)
+    metrics = psum(dict(stats), axis_name)
     metrics["train/minibatches"] = jnp.sum(aux.pop("minibatches"))
     metrics["train/update_samples"] = jnp.mean(aux.pop("samples"))
     metrics.update({f"loss/{k}": jnp.mean(v) for k, v in aux.items()})
     metrics["train/learning_rate"] = learning_rate
-    metrics["train/value_mean"] = masked_mean(transitions.value, transitions.mask.astype(jnp.float32))
-    # Where the games stand in the curricula (means over the games at the end of the rollout).
-    metrics["curriculum/field_level"] = jnp.mean(env_state.field_level.astype(jnp.float32))
-    metrics["curriculum/ball_level"] = jnp.mean(env_state.ball_level.astype(jnp.float32))
-    metrics["curriculum/top_share"] = jnp.mean(((env_state.field_level == env_params.field_level_max)
-                                                & (env_state.ball_level == env_params.ball_level_max))
-                                               .astype(jnp.float32))
+    metrics["train/value_mean"] = masked_mean(transitions.value, transitions.mask.astype(jnp.float32), axis_name)
+    # Where the games stand in the curricula (means over the games at the end of the rollout; every device
+    # holds as many games).
+    game_mean = lambda x: jnp.mean(x) if axis_name is None else jax.lax.pmean(jnp.mean(x), axis_name)  # noqa: E731
+    metrics["curriculum/field_level"] = game_mean(env_state.field_level.astype(jnp.float32))
+    metrics["curriculum/ball_level"] = game_mean(env_state.ball_level.astype(jnp.float32))
+    metrics["curriculum/top_share"] = game_mean(((env_state.field_level == env_params.field_level_max)
+                                                 & (env_state.ball_level == env_params.ball_level_max))
+                                                .astype(jnp.float32))
     new_state = TrainState(params=params, opt_state=opt_state, learning_rate=learning_rate, env_state=env_state,
                            obs=obs, key=key, iteration=state.iteration + 1)
     return new_state, metrics
@@ -459,9 +485,43 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
 
 @functools.lru_cache(maxsize=16)
 def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config: PPOConfig,
-                     minibatch_size: int | None = None):
+                     minibatch_size: int | None = None, devices: int = 1):
     """``jit(train_epoch)`` for fixed static parts: ``(state, env_params) -> (state, metrics)`` (cached, so
-    equal static parts share one compiled program)."""
+    equal static parts share one compiled program).
+
+    ``devices > 1``: data-parallel over the first ``devices`` local devices (``jax.shard_map``): the games
+    (``state.env_state``, ``state.obs``) are split evenly across them, parameters, optimizer state and keys
+    are replicated, and every minibatch step sums the devices' gradients. On a CPU split into one XLA device
+    per core (:func:`marladona.parallel.use_host_devices`) this runs the rollout's network and environment,
+    and the update's element-wise work, on every core. ``minibatch_size`` is the whole minibatch; each device
+    computes its share. The result is the same kind of step as on one device, not the same numbers: the games
+    of each device draw from their own keys."""
+    if devices == 1:
+        return jax.jit(functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
+                                         minibatch_size=minibatch_size))
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    from marladona.parallel import BATCH_AXIS, device_mesh
+
+    local = jax.local_devices()
+    if devices > len(local):
+        raise ValueError(f"make_train_epoch: devices={devices} but this process has {len(local)} local device(s); "
+                         "on a CPU call marladona.parallel.use_host_devices() before JAX's first computation")
+    per_device = None if minibatch_size is None else -(-minibatch_size // devices)
     fn = functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
-                           minibatch_size=minibatch_size)
-    return jax.jit(fn)
+                           minibatch_size=per_device, axis_name=BATCH_AXIS)
+    whole, split = PartitionSpec(), PartitionSpec(BATCH_AXIS)
+    state_spec = TrainState(params=whole, opt_state=whole, learning_rate=whole, env_state=split, obs=split,
+                            key=whole, iteration=whole)
+    mesh = device_mesh(local[:devices])
+    sharded = jax.shard_map(fn, mesh=mesh, in_specs=(state_spec, whole), out_specs=(state_spec, whole),
+                            check_vma=False)
+    jitted = jax.jit(sharded)
+    placed = jax.tree.map(lambda spec: NamedSharding(mesh, spec), state_spec)
+
+    def run(state: TrainState, env_params: Any) -> tuple[TrainState, dict[str, jax.Array]]:
+        # A state from one device (a fresh or loaded run) is first moved onto the mesh, as the epoch's own
+        # output is, so that one program serves every call (a no-op from the second iteration on).
+        return jitted(jax.device_put(state, placed), env_params)
+
+    return run

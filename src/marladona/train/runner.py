@@ -69,8 +69,15 @@ def resolve_config(config: TrainConfig) -> TrainConfig:
     path = Path(config.resume) / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"--resume {config.resume}: no config.json there (not a run directory)")
-    saved = config_from_dict(TrainConfig, json.loads(path.read_text()))
-    return merge_resume_config(saved, config)
+    return merge_resume_config(load_run_config(config.resume), config)
+
+
+def load_run_config(run_dir: str | Path) -> TrainConfig:
+    """The saved ``config.json`` of a run directory. Runs saved before ``TrainConfig.devices`` existed ran on
+    one device, and resume on one."""
+    data = json.loads((Path(run_dir) / "config.json").read_text())
+    data.setdefault("devices", 1)
+    return config_from_dict(TrainConfig, data)
 
 
 def merge_resume_config(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
@@ -85,6 +92,21 @@ def merge_resume_config(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
                              "change when resuming")
     return dataclasses.replace(saved, **{k: getattr(given, k) for k in RESUME_MUTABLE if k != "run_dir"},
                                run_dir=given.resume)
+
+
+def resolve_devices(config: TrainConfig) -> TrainConfig:
+    """``config`` with ``devices = 0`` replaced by the number of local devices in use: the largest count up to
+    ``len(jax.local_devices())`` that divides ``num_envs``. An explicit count above the local devices is an
+    error that says how to get more."""
+    have = len(jax.local_devices())
+    if config.devices == 0:
+        count = max(n for n in range(1, have + 1) if config.num_envs % n == 0)
+        return dataclasses.replace(config, devices=count)
+    if config.devices > have:
+        raise ValueError(f"TrainConfig.devices={config.devices} but this process has {have} local device(s) "
+                         f"({jax.default_backend()}); on a CPU, `marladona train` makes one per core, and in "
+                         "Python marladona.parallel.use_host_devices(n) must run before JAX's first computation")
+    return config
 
 
 def default_run_dir() -> str:
@@ -103,8 +125,9 @@ class Trainer:
         self.adversary = get_adversary(config.adversary)
         if config.static_share > 0:
             self.adversary = StaticShare(self.adversary, config.static_share)
+        self.devices = resolve_devices(config).devices
         self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
-                                                config.minibatch_size)
+                                                config.minibatch_size, self.devices)
 
     def init_state(self) -> ppo.TrainState:
         """The run's initial state, drawn from ``config.seed``."""
@@ -191,7 +214,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
     Each hook is called after every iteration (and its checkpoint) as ``hook(run_dir, iteration, state,
     scalars)``; benchmarks use it for periodic evaluation.
     """
-    config = resolve_config(config)
+    config = resolve_devices(resolve_config(config))
     run_dir = Path(config.run_dir or default_run_dir())
     if config.resume is None and ckpt_lib.list_checkpoints(run_dir):
         raise FileExistsError(f"{run_dir} already holds checkpoints; pass --resume {run_dir} to continue it or "
