@@ -111,6 +111,10 @@ def main() -> None:
                     help="share of the training games whose red team stands still (TrainConfig.static_share)")
     ap.add_argument("--num-epochs", type=int, default=TrainConfig().ppo.num_epochs,
                     help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
+    ap.add_argument("--team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
+                    default=(TrainConfig().env_params.team_size_min, TrainConfig().env_params.team_size_max),
+                    help="range of the players per team drawn for the training games (EnvParams.team_size_min/max; "
+                         "the evaluation always plays 3v3)")
     ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
                     help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
@@ -128,7 +132,9 @@ def main() -> None:
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
                          static_share=args.static_share, devices=args.devices,
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
-                         env_params=TrainConfig().env_params.replace(field_top_stay=args.field_top_stay),
+                         env_params=TrainConfig().env_params.replace(
+                             field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
+                             team_size_max=args.team_sizes[1]),
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)
