@@ -70,7 +70,8 @@ def test_run_directory_contents(runs):
     root, straight, _ = runs
     run = root / "straight"
     saved = config_from_dict(TrainConfig, json.loads((run / "config.json").read_text()))
-    assert saved == dataclasses.replace(TINY, run_dir=str(run))
+    # devices=0 ("every local device") is saved as the count used: one in this process.
+    assert saved == dataclasses.replace(TINY, run_dir=str(run), devices=1)
     assert "commit" in json.loads((run / "git.json").read_text())
     assert list((run / "tb").glob("events.out.tfevents.*"))
     names = [p.name for p in ckpt_lib.list_checkpoints(run)]
