@@ -26,7 +26,7 @@ from pathlib import Path
 import marladona.parallel as par
 from marladona.evaluate.games import evaluate_policy
 from marladona.train import checkpoint as ckpt_lib
-from marladona.train.config import TrainConfig
+from marladona.train.config import StageConfig, TrainConfig
 from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
 
 CURVE = "time_to_skill.jsonl"
@@ -54,7 +54,8 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float):
         row = {"iteration": iteration, "train_s": round(train_s, 1), "win_rate": result["win_rate"],
                "win": result["win"], "draw": result["draw"], "loss": result["loss"],
                "goals_for": result["goals_for"], "goals_against": result["goals_against"],
-               "train_win_rate": scalars.get("game/win_rate"), "time": time.strftime("%Y-%m-%d %H:%M:%S")}
+               "train_win_rate": scalars.get("game/win_rate"), "stage": scalars.get("curriculum/stage"),
+               "time": time.strftime("%Y-%m-%d %H:%M:%S")}
         with open(run_dir / CURVE, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(f"[time-to-skill] iteration {iteration}, {train_s / 60:.1f} min of training: "
@@ -117,6 +118,13 @@ def main() -> None:
                          "the evaluation always plays 3v3)")
     ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
                     help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
+    stages = TrainConfig().stages
+    ap.add_argument("--trigger-win-rate", type=float, default=stages.trigger_win_rate,
+                    help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
+    ap.add_argument("--stage-team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
+                    default=(stages.team_size_min[0], stages.team_size_max[0]) if stages.num_stages else None,
+                    help="team-size range of the one stage after the trigger (StageConfig.team_size_min/max)")
+    ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
@@ -129,12 +137,19 @@ def main() -> None:
     if args.export_only:
         print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
         return
+    stage_config = StageConfig.off()
+    if not args.no_stages and args.stage_team_sizes is not None:
+        stage_config = dataclasses.replace(
+            stages, trigger_win_rate=args.trigger_win_rate, team_size_min=(args.stage_team_sizes[0],),
+            team_size_max=(args.stage_team_sizes[1],),
+            dense_scale=(stages.dense_scale[0] if stages.num_stages else 1.0,))
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
                          static_share=args.static_share, devices=args.devices,
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1]),
+                         stages=stage_config,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

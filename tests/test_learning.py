@@ -16,7 +16,7 @@ import pytest
 from marladona.config import EnvConfig
 from marladona.env.params import EnvParams
 from marladona.evaluate.games import evaluate_policy
-from marladona.train.config import TrainConfig
+from marladona.train.config import StageConfig, TrainConfig
 from marladona.train.runner import read_metrics, train
 
 WIN_RATE = 0.4
@@ -26,7 +26,8 @@ ITERATIONS = 300
 CONFIG = TrainConfig(
     num_envs=128, iterations=ITERATIONS, seed=0, adversary="static", checkpoint_every=ITERATIONS, progress=False,
     env=EnvConfig(max_team_size=1),
-    env_params=EnvParams(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0))
+    env_params=EnvParams(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0),
+    stages=StageConfig.off())
 
 
 @pytest.mark.slow

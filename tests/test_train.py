@@ -19,12 +19,13 @@ from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
 from marladona.train.adversary import StaticShare, get_adversary
-from marladona.train.config import PPOConfig, TrainConfig, config_from_dict, config_to_dict
+from marladona.train.config import PPOConfig, StageConfig, TrainConfig, config_from_dict, config_to_dict
 from marladona.train.runner import read_metrics, train
 
 TINY = TrainConfig(
     num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3,
     env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_min=1, team_size_max=2),
+    stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,)),
     ppo=PPOConfig(num_steps=8, num_epochs=2, num_minibatches=2, gradient_chunk=32))
 
 
@@ -49,6 +50,7 @@ def test_resume_continues_exactly(runs):
     assert _leaves_equal(straight.opt_state, resumed.opt_state)
     assert _leaves_equal(straight.env_state, resumed.env_state)
     assert _leaves_equal(straight.key, resumed.key)
+    assert _leaves_equal(straight.stage, resumed.stage)
     assert float(straight.learning_rate) == float(resumed.learning_rate)
     a, b = read_metrics(root / "straight"), read_metrics(root / "halves")
     assert [m["train/iteration"] for m in b] == [1, 2, 3, 4]

@@ -25,7 +25,7 @@ import jax
 import numpy as np
 from flax import serialization
 
-from marladona.train.config import TrainConfig, config_from_dict, config_to_dict
+from marladona.train.config import TrainConfig, config_from_saved, config_to_dict
 
 FORMAT_VERSION = 1
 CHECKPOINT_DIR = "checkpoints"
@@ -167,7 +167,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     meta = read_meta(ckpt)
     params = serialization.msgpack_restore((ckpt / _POLICY).read_bytes())
     params = jax.tree.map(jax.numpy.asarray, params)
-    return Checkpoint(params, config_from_dict(TrainConfig, meta["config"]))
+    return Checkpoint(params, config_from_saved(meta["config"]))
 
 
 def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
@@ -178,7 +178,11 @@ def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
     if not (ckpt / _STATE).is_file():
         raise FileNotFoundError(f"{ckpt} holds only policy parameters (no {_STATE}); it cannot be resumed")
     host_template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), template)
-    state = serialization.from_bytes(host_template, (ckpt / _STATE).read_bytes())
+    saved = serialization.msgpack_restore((ckpt / _STATE).read_bytes())
+    if isinstance(saved, dict) and "stage" not in saved and hasattr(template, "stage"):
+        # Saved before the staged curriculum existed: such runs have no stages, so stage 0 continues them.
+        saved["stage"] = serialization.to_state_dict(host_template.stage)
+    state = serialization.from_state_dict(host_template, saved)
     for want, got in zip(jax.tree.leaves(host_template), jax.tree.leaves(state), strict=True):
         if np.shape(want) != np.shape(got) or np.asarray(got).dtype != want.dtype:
             raise ValueError(f"{ckpt / _STATE} does not match this configuration (array {np.shape(got)} "

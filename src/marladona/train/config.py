@@ -86,6 +86,60 @@ class PPOConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class StageConfig:
+    """The staged curriculum (:mod:`marladona.train.curriculum`): when the training games' win rate reaches
+    ``trigger_win_rate``, the run moves to its next stage, whose team sizes and dense-reward multiplier replace
+    the EnvParams ones. Stage k (k >= 1) uses element k-1 of each tuple; empty tuples turn the trigger off."""
+
+    trigger_win_rate: float = 0.6
+    """Win rate of the training games (all of them, static red teams included) over the last ``window``
+    iterations that moves the run to its next stage. 0.6: in branches of a mixed 1v1-3v3 run
+    (docs/performance.md), moving to 3v3 at a training win rate of 0.64 beat staying mixed in 3v3 games vs the bot
+    (75 vs 43 wins of 200), while moving at 0.39 gained little."""
+    window: int = 20
+    """Iterations whose finished training games the trigger's win rate covers (only the current stage's)."""
+    min_iterations: int = 50
+    """Fewest iterations a stage runs before the trigger may fire again (the public code's gap: 100)."""
+    team_size_min: tuple[int, ...] = (3,)
+    """EnvParams.team_size_min of stages 1, 2, ...: the default plays 3v3 only from the first trigger on."""
+    team_size_max: tuple[int, ...] = (3,)
+    """EnvParams.team_size_max of stages 1, 2, ..."""
+    dense_scale: tuple[float, ...] = (1.0,)
+    """EnvParams.dense_scale of stages 1, 2, ... (0 removes the dense reward terms, as the paper does at a
+    75 % win rate)."""
+
+    @classmethod
+    def off(cls) -> StageConfig:
+        """No stages: the run plays its EnvParams throughout."""
+        return cls(team_size_min=(), team_size_max=(), dense_scale=())
+
+    @property
+    def num_stages(self) -> int:
+        """Stages after stage 0."""
+        return len(self.team_size_min)
+
+    def __post_init__(self) -> None:
+        check_range("StageConfig.trigger_win_rate", self.trigger_win_rate, 0.0, 1.0, lo_open=True)
+        check_int("StageConfig.window", self.window, 1, 100_000)
+        check_int("StageConfig.min_iterations", self.min_iterations, 0, 100_000_000)
+        for name in ("team_size_max", "dense_scale"):
+            if len(getattr(self, name)) != self.num_stages:
+                raise ValueError(f"StageConfig.{name}={getattr(self, name)!r} has {len(getattr(self, name))} "
+                                 f"entries; StageConfig.team_size_min={self.team_size_min!r} has "
+                                 f"{self.num_stages} (one per stage)")
+        for k, (lo, hi, dense) in enumerate(zip(self.team_size_min, self.team_size_max, self.dense_scale,
+                                                strict=True)):
+            check_int(f"StageConfig.team_size_min[{k}]", lo, 1, 10_000)
+            check_int(f"StageConfig.team_size_max[{k}]", hi, lo, 10_000)
+            check_range(f"StageConfig.dense_scale[{k}]", dense, 0.0, None)
+
+    def validate(self, env: EnvConfig) -> None:
+        """Check the stages' team sizes against the static shapes."""
+        for k, hi in enumerate(self.team_size_max):
+            check_int(f"StageConfig.team_size_max[{k}]", hi, 1, env.max_team_size)
+
+
+@dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """A training run: blue (the trainee) plays red (the adversary) in ``num_envs`` parallel games."""
 
@@ -128,6 +182,8 @@ class TrainConfig:
     env_params: EnvParams = EnvParams(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
     """Numeric environment parameters. Training defaults: the field and ball-spawn curricula on, ball levels
     0 (deep in blue's half) to 10 (the centre); evaluation plays the top levels of both."""
+    stages: StageConfig = StageConfig()
+    """The staged curriculum: team sizes and dense rewards that change at a training win rate."""
 
     def __post_init__(self) -> None:
         check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)
@@ -149,6 +205,7 @@ class TrainConfig:
             raise ValueError(f"PPOConfig.num_minibatches={self.ppo.num_minibatches} exceeds the {samples} agent "
                              "slots of one iteration (num_envs * max_team_size * num_steps)")
         self.env_params.validate(self.env)
+        self.stages.validate(self.env)
 
     @property
     def expected_active_samples(self) -> float:
@@ -198,3 +255,12 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
         else:
             kwargs[name] = _tuplify(value)
     return cls(**kwargs)
+
+
+def config_from_saved(data: dict[str, Any]) -> TrainConfig:
+    """A :class:`TrainConfig` from a saved ``config.json`` or checkpoint: fields added since are given the value
+    that reproduces what such a run did (one device, no stages)."""
+    data = dict(data)
+    data.setdefault("devices", 1)
+    data.setdefault("stages", config_to_dict(StageConfig.off()))
+    return config_from_dict(TrainConfig, data)

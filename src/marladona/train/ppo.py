@@ -30,7 +30,8 @@ from flax import struct
 
 from marladona.policy.distribution import Beta
 from marladona.policy.gee import ActorCritic
-from marladona.train.config import PPOConfig
+from marladona.train import curriculum
+from marladona.train.config import PPOConfig, StageConfig
 
 Params = Any
 
@@ -102,6 +103,8 @@ class TrainState:
     """Run key (raw uint32 ``[2]``); every iteration splits its keys from it."""
     iteration: jax.Array
     """Completed iterations, int32 scalar."""
+    stage: curriculum.StageState
+    """The staged curriculum's trigger state (current stage and its win-rate window)."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -425,25 +428,34 @@ def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | Non
 # ---------------------------------------------------------------------------------------------------------
 # The training epoch
 def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: ActorCritic, config: PPOConfig,
-                     num_envs: int) -> TrainState:
-    """Fresh parameters, optimizer state and ``num_envs`` games, all drawn from ``key_run``."""
+                     num_envs: int, stages: StageConfig | None = None) -> TrainState:
+    """Fresh parameters, optimizer state and ``num_envs`` games (stage 0 of ``stages``), all drawn from
+    ``key_run``."""
+    stages = StageConfig.off() if stages is None else stages
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
     env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params)
     params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
     return TrainState(params=params, opt_state=make_optimizer(config).init(params),
                       learning_rate=jnp.asarray(config.learning_rate, jnp.float32), env_state=env_state, obs=obs,
-                      key=key_next, iteration=jnp.asarray(0, jnp.int32))
+                      key=key_next, iteration=jnp.asarray(0, jnp.int32),
+                      stage=curriculum.init_stage_state(stages))
 
 
 def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorCritic, adversary: Callable,
-                config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None
-                ) -> tuple[TrainState, dict[str, jax.Array]]:
+                config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None,
+                stages: StageConfig | None = None) -> tuple[TrainState, dict[str, jax.Array]]:
     """One training iteration: rollout, GAE, ``num_epochs`` update epochs. Returns the new state and metrics
     (game sums of :func:`rollout` plus ``loss/*`` means over all minibatch steps and ``train/learning_rate``).
 
     With ``axis_name`` it runs inside ``shard_map`` (:func:`make_train_epoch` with ``devices > 1``): every
     device plays its share of the games with its own rollout and shuffle keys (the run key folded with the
-    device index), and the update sums gradients over the devices, so the parameters stay identical on all."""
+    device index), and the update sums gradients over the devices, so the parameters stay identical on all.
+
+    ``stages`` (:mod:`marladona.train.curriculum`): the games play ``env_params`` with the current stage's team
+    sizes and dense-reward multiplier, and the iteration's game outcomes may move the run to the next stage.
+    The ``curriculum/`` metrics are those of the stage the iteration played."""
+    stages = StageConfig.off() if stages is None else stages
+    env_params = curriculum.stage_params(env_params, state.stage.stage, stages)
     optimizer = make_optimizer(config)
     key, key_rollout, key_update = jax.random.split(state.key, 3)
     if axis_name is not None:
@@ -478,14 +490,17 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
     metrics["curriculum/top_share"] = game_mean(((env_state.field_level == env_params.field_level_max)
                                                  & (env_state.ball_level == env_params.ball_level_max))
                                                 .astype(jnp.float32))
+    metrics["curriculum/stage"] = state.stage.stage.astype(jnp.float32)
+    stage = curriculum.advance(state.stage, metrics["wins"], metrics["games"], stages)
+    metrics["curriculum/stage_win_rate"] = curriculum.window_win_rate(stage)
     new_state = TrainState(params=params, opt_state=opt_state, learning_rate=learning_rate, env_state=env_state,
-                           obs=obs, key=key, iteration=state.iteration + 1)
+                           obs=obs, key=key, iteration=state.iteration + 1, stage=stage)
     return new_state, metrics
 
 
 @functools.lru_cache(maxsize=16)
 def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config: PPOConfig,
-                     minibatch_size: int | None = None, devices: int = 1):
+                     minibatch_size: int | None = None, devices: int = 1, stages: StageConfig | None = None):
     """``jit(train_epoch)`` for fixed static parts: ``(state, env_params) -> (state, metrics)`` (cached, so
     equal static parts share one compiled program).
 
@@ -498,7 +513,7 @@ def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config
     of each device draw from their own keys."""
     if devices == 1:
         return jax.jit(functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
-                                         minibatch_size=minibatch_size))
+                                         minibatch_size=minibatch_size, stages=stages))
     from jax.sharding import NamedSharding, PartitionSpec
 
     from marladona.parallel import BATCH_AXIS, device_mesh
@@ -509,10 +524,10 @@ def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config
                          "on a CPU call marladona.parallel.use_host_devices() before JAX's first computation")
     per_device = None if minibatch_size is None else -(-minibatch_size // devices)
     fn = functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
-                           minibatch_size=per_device, axis_name=BATCH_AXIS)
+                           minibatch_size=per_device, axis_name=BATCH_AXIS, stages=stages)
     whole, split = PartitionSpec(), PartitionSpec(BATCH_AXIS)
     state_spec = TrainState(params=whole, opt_state=whole, learning_rate=whole, env_state=split, obs=split,
-                            key=whole, iteration=whole)
+                            key=whole, iteration=whole, stage=whole)
     mesh = device_mesh(local[:devices])
     sharded = jax.shard_map(fn, mesh=mesh, in_specs=(state_spec, whole), out_specs=(state_spec, whole),
                             check_vma=False)

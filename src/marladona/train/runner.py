@@ -33,7 +33,7 @@ from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
 from marladona.train.adversary import StaticShare, get_adversary
-from marladona.train.config import TrainConfig, config_from_dict, config_to_dict
+from marladona.train.config import TrainConfig, config_from_saved, config_to_dict
 
 RESUME_MUTABLE = ("iterations", "checkpoint_every", "keep_checkpoints", "progress", "resume", "run_dir")
 """TrainConfig fields that may differ between a run and its resumption (they do not change the computation)."""
@@ -74,10 +74,8 @@ def resolve_config(config: TrainConfig) -> TrainConfig:
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
     """The saved ``config.json`` of a run directory. Runs saved before ``TrainConfig.devices`` existed ran on
-    one device, and resume on one."""
-    data = json.loads((Path(run_dir) / "config.json").read_text())
-    data.setdefault("devices", 1)
-    return config_from_dict(TrainConfig, data)
+    one device, and resume on one; runs saved before ``TrainConfig.stages`` existed had no stages."""
+    return config_from_saved(json.loads((Path(run_dir) / "config.json").read_text()))
 
 
 def merge_resume_config(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
@@ -127,12 +125,12 @@ class Trainer:
             self.adversary = StaticShare(self.adversary, config.static_share)
         self.devices = resolve_devices(config).devices
         self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
-                                                config.minibatch_size, self.devices)
+                                                config.minibatch_size, self.devices, config.stages)
 
     def init_state(self) -> ppo.TrainState:
         """The run's initial state, drawn from ``config.seed``."""
         return ppo.init_train_state(jax.random.PRNGKey(self.config.seed), self.env, self.env_params,
-                                    self.network, self.config.ppo, self.config.num_envs)
+                                    self.network, self.config.ppo, self.config.num_envs, self.config.stages)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""
@@ -186,7 +184,8 @@ class _Progress:
         rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
         pct = lambda x: 100 * x / max(n, 1)
         games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}  "
-                 f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}")
+                 f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}  "
+                 f"stage {s['curriculum/stage']:.0f}")
         if self.enabled:
             self.bar.update(self.task, completed=iteration, rate=rate, games=games)
         else:

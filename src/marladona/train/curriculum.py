@@ -1,0 +1,82 @@
+"""The staged curriculum: training settings that change when the trainee's win rate passes a threshold.
+
+Stage 0 plays the run's ``EnvParams`` as configured. Every time the win rate of the training games over the
+last ``StageConfig.window`` iterations reaches ``StageConfig.trigger_win_rate`` (and the current stage has run
+at least ``StageConfig.min_iterations`` iterations), the run moves to the next stage, whose team-size range and
+dense-reward multiplier replace those of ``EnvParams``. This is the paper's "adapt the maximum number of players
+according to the policy performance" and its removal of the dense rewards at a win rate, as one mechanism; the
+public code's trigger never fires (its logged scores are always zero), so the tests here drive it with real
+game outcomes.
+
+The trigger runs inside the jitted training epoch: its state (:class:`StageState`) is part of
+``TrainState``, so a resumed run continues it exactly and nothing waits for the host. Games already running
+when a stage begins keep their team sizes until their next reset.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from marladona.train.config import StageConfig
+
+
+@struct.dataclass
+class StageState:
+    """The trigger's state, carried in ``TrainState.stage``."""
+
+    stage: jax.Array
+    """Current stage, int32 scalar (0 = the run's ``EnvParams`` as configured)."""
+    iterations: jax.Array
+    """Iterations played in the current stage, int32 scalar."""
+    wins: jax.Array
+    """Won training games of the last ``window`` iterations of this stage, float32 ``[window]`` (a ring
+    indexed by ``iterations % window``)."""
+    games: jax.Array
+    """Finished training games of the same iterations, float32 ``[window]``."""
+
+
+def init_stage_state(config: StageConfig) -> StageState:
+    """Stage 0, nothing played."""
+    zeros = jnp.zeros((config.window,), jnp.float32)
+    return StageState(stage=jnp.asarray(0, jnp.int32), iterations=jnp.asarray(0, jnp.int32), wins=zeros,
+                      games=zeros)
+
+
+def stage_params(env_params: Any, stage: jax.Array, config: StageConfig) -> Any:
+    """``env_params`` with the team-size range and ``dense_scale`` of ``stage`` (stage 0: unchanged)."""
+    if config.num_stages == 0:
+        return env_params
+
+    def pick(base: Any, values: tuple, dtype: Any) -> jax.Array:
+        table = jnp.asarray((base, *values), dtype)
+        return table[jnp.clip(stage, 0, config.num_stages)]
+
+    return env_params.replace(
+        team_size_min=pick(env_params.team_size_min, config.team_size_min, jnp.int32),
+        team_size_max=pick(env_params.team_size_max, config.team_size_max, jnp.int32),
+        dense_scale=pick(env_params.dense_scale, config.dense_scale, jnp.float32))
+
+
+def window_win_rate(state: StageState) -> jax.Array:
+    """Win rate of the training games in the trigger's window (0 before any game finished)."""
+    games = jnp.sum(state.games)
+    return jnp.where(games > 0, jnp.sum(state.wins) / jnp.maximum(games, 1.0), 0.0)
+
+
+def advance(state: StageState, wins: jax.Array, games: jax.Array, config: StageConfig) -> StageState:
+    """Record one iteration's finished training games and move to the next stage when the trigger holds:
+    a full window of this stage's iterations, at least ``min_iterations`` of them, a win rate of at least
+    ``trigger_win_rate``, and a stage left to move to. A new stage starts with an empty window."""
+    slot = state.iterations % config.window
+    recorded = StageState(stage=state.stage, iterations=state.iterations + 1,
+                          wins=state.wins.at[slot].set(wins.astype(jnp.float32)),
+                          games=state.games.at[slot].set(games.astype(jnp.float32)))
+    fire = ((recorded.iterations >= max(config.window, config.min_iterations))
+            & (window_win_rate(recorded) >= config.trigger_win_rate) & (recorded.stage < config.num_stages))
+    fresh = init_stage_state(config)
+    return jax.tree.map(lambda new, cont: jnp.where(fire, new, cont),
+                        fresh.replace(stage=recorded.stage + 1), recorded)

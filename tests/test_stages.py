@@ -1,0 +1,153 @@
+"""The staged curriculum: a win-rate trigger fed by the real game outcomes moves the run to its next stage,
+whose team sizes and dense-reward multiplier then reach the games."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import serialization
+
+import marladona
+from marladona.config import EnvConfig
+from marladona.env.params import EnvParams
+from marladona.policy.gee import ActorCritic
+from marladona.train import checkpoint as ckpt_lib
+from marladona.train import curriculum, ppo
+from marladona.train.adversary import get_adversary
+from marladona.train.config import PPOConfig, StageConfig, TrainConfig
+from marladona.train.runner import Trainer, load_run_config, read_metrics, train
+
+DENSE = ("ball_to_goal", "base_to_ball", "ball_direction")
+
+
+def _feed(config: StageConfig, outcomes) -> list[int]:
+    """Stage after each of the iterations' (wins, games)."""
+    state, stages = curriculum.init_stage_state(config), []
+    step = jax.jit(lambda s, w, g: curriculum.advance(s, w, g, config))
+    for wins, games in outcomes:
+        state = step(state, jnp.float32(wins), jnp.float32(games))
+        stages.append(int(state.stage))
+    return stages
+
+
+def test_trigger_needs_a_full_window_of_the_stage_at_the_win_rate():
+    config = StageConfig(trigger_win_rate=0.5, window=3, min_iterations=4, team_size_min=(2, 3),
+                         team_size_max=(2, 3), dense_scale=(1.0, 0.0))
+    # Won from the start: the first trigger waits for min_iterations (4), the second for 4 more of stage 1,
+    # and there is no stage 3 to move to.
+    assert _feed(config, [(10, 10)] * 12) == [0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 2]
+    # Just under the rate (window of 3: 4 / 9 wins) never fires; exactly at it (5 / 10 over the window) does.
+    assert _feed(config, [(4, 9)] * 8) == [0] * 8
+    assert _feed(config, [(1, 2)] * 5) == [0, 0, 0, 1, 1]
+    # The window holds only the last 3 iterations: old losses drop out of it.
+    assert _feed(config, [(0, 10)] * 5 + [(9, 10)] * 2) == [0] * 6 + [1]  # 9 / 30, then 18 / 30
+    # No finished game is not a win rate of 1 (nor a division by zero).
+    assert _feed(config, [(0, 0)] * 6) == [0] * 6
+    # With no stages the trigger never moves the run.
+    assert _feed(StageConfig.off(), [(10, 10)] * 60) == [0] * 60
+
+
+def test_stage_params_replace_team_sizes_and_dense_scale():
+    config = StageConfig(team_size_min=(2, 3), team_size_max=(3, 3), dense_scale=(0.5, 0.0))
+    base = EnvParams(team_size_min=1, team_size_max=1, dense_scale=1.0)
+    for stage, want in ((0, (1, 1, 1.0)), (1, (2, 3, 0.5)), (2, (3, 3, 0.0))):
+        p = jax.jit(lambda s: curriculum.stage_params(base, s, config))(jnp.int32(stage))
+        assert (int(p.team_size_min), int(p.team_size_max), float(p.dense_scale)) == want
+        assert float(p.w_score) == base.w_score  # nothing else changes
+    assert curriculum.stage_params(base, jnp.int32(0), StageConfig.off()) is base
+
+
+# ---------------------------------------------------------------------------------------------------------
+# End to end through the jitted training epoch
+STAGES = StageConfig(trigger_win_rate=0.3, window=1, min_iterations=1, team_size_min=(2,), team_size_max=(2,),
+                     dense_scale=(0.0,))
+PARAMS = TrainConfig().env_params.replace(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0,
+                                          episode_length_s=0.4)  # 5 control steps: every game restarts often
+PPO = PPOConfig(num_steps=8, num_epochs=1, num_minibatches=1, gradient_chunk=64)
+
+
+def _epochs(blue_scores: bool, iterations: int = 2):
+    """Four 1v1 games in which the ball is about to enter red's goal (``blue_scores``) or blue's, then
+    ``iterations`` training epochs with :data:`STAGES`."""
+    env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
+    net = ActorCritic()
+    state = ppo.init_train_state(jax.random.PRNGKey(0), env, PARAMS, net, PPO, 4, STAGES)
+    hl = PARAMS.field_lengths[0] / 2
+    side = 1.0 if blue_scores else -1.0
+    pose = jnp.asarray([[[-1.0, 1.0, 0.0], [0.0, -2.0, 0.0], [1.0, 1.0, np.pi], [0.0, 2.0, 0.0]]] * 4)
+    ball = jnp.asarray([[side * (hl - 0.02), 0.05 * k] for k in range(4)])
+    game = env.make_state(pose, ball, jnp.ones((4, 2), jnp.int32), ball_vel=jnp.asarray([[2.0 * side, 0.0]] * 4),
+                          params=PARAMS)
+    obs = env.observe(jax.random.split(jax.random.PRNGKey(1), 4), game, PARAMS)
+    state = state.replace(env_state=game, obs=obs)
+    epoch = ppo.make_train_epoch(env, net, get_adversary("static"), PPO, None, 1, STAGES)
+    history = []
+    for _ in range(iterations):
+        state, metrics = epoch(state, PARAMS)
+        history.append((jax.device_get(metrics), jax.device_get(state.env_state.team_size)))
+    return state, history
+
+
+def test_won_games_trigger_the_next_stage_whose_settings_reach_the_games():
+    state, [(m1, sizes1), (m2, sizes2)] = _epochs(blue_scores=True)
+    # Iteration 1 played stage 0 (1v1, dense terms on); its four goals for blue are four wins.
+    assert float(m1["wins"]) == 4 and float(m1["curriculum/stage"]) == 0
+    assert any(abs(float(m1[f"reward/{k}"])) > 0 for k in DENSE)
+    np.testing.assert_array_equal(sizes1, 1)
+    # The win rate (4 wins of at most 4 + 4 games) passed 0.3: iteration 2 plays stage 1.
+    assert float(m2["curriculum/stage"]) == 1
+    np.testing.assert_array_equal(sizes2, 2)  # every game restarted within its 8 steps, now 2v2
+    for k in DENSE:
+        assert float(m2[f"reward/{k}"]) == 0.0  # dense_scale 0 of stage 1
+    assert int(state.stage.stage) == 1
+
+
+def test_lost_games_keep_the_run_at_its_stage():
+    state, history = _epochs(blue_scores=False)
+    m1, _ = history[0]
+    assert float(m1["losses"]) == 4 and float(m1["wins"]) == 0
+    for metrics, sizes in history:
+        assert float(metrics["curriculum/stage"]) == 0
+        np.testing.assert_array_equal(sizes, 1)
+    assert int(state.stage.stage) == 0
+
+
+# ---------------------------------------------------------------------------------------------------------
+def test_stage_config_errors_name_the_field():
+    with pytest.raises(ValueError, match=r"StageConfig.team_size_max=\(3, 3\) has 2 entries"):
+        StageConfig(team_size_min=(3,), team_size_max=(3, 3), dense_scale=(1.0,))
+    with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=2 is outside the allowed range \[3"):
+        StageConfig(team_size_min=(3,), team_size_max=(2,), dense_scale=(1.0,))
+    with pytest.raises(ValueError, match=r"StageConfig.trigger_win_rate=0"):
+        StageConfig(trigger_win_rate=0.0)
+    with pytest.raises(ValueError, match=r"StageConfig.dense_scale\[0\]=-1"):
+        StageConfig(dense_scale=(-1.0,))
+    with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=3 is outside the allowed range \[1, 2\]"):
+        TrainConfig(env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_max=2))
+
+
+def test_runs_saved_before_stages_resume_at_stage_zero(tmp_path):
+    """A run directory whose config and checkpoint predate the stages resumes, with no stages."""
+    config = TrainConfig(num_envs=4, iterations=1, progress=False, run_dir=str(tmp_path / "old"),
+                         env=EnvConfig(max_team_size=1), env_params=EnvParams(team_size_min=1, team_size_max=1),
+                         stages=StageConfig.off(), ppo=PPO)
+    train(config)
+    run = tmp_path / "old"
+    saved = json.loads((run / "config.json").read_text())
+    del saved["stages"]
+    (run / "config.json").write_text(json.dumps(saved))
+    ckpt = ckpt_lib.list_checkpoints(run)[-1]
+    state_file = ckpt / "train_state.msgpack"
+    raw = serialization.msgpack_restore(state_file.read_bytes())
+    del raw["stage"]
+    state_file.write_bytes(serialization.msgpack_serialize(raw))
+    assert load_run_config(run).stages == StageConfig.off()
+    state, _ = train(dataclasses.replace(config, run_dir=None, resume=str(run), iterations=2))
+    assert int(state.iteration) == 2 and int(state.stage.stage) == 0
+    assert [m["train/iteration"] for m in read_metrics(run)] == [1, 2]
+    assert Trainer(load_run_config(run)).config.stages.num_stages == 0
