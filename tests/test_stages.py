@@ -71,9 +71,10 @@ PARAMS = TrainConfig().env_params.replace(team_size_min=1, team_size_max=1, fiel
 PPO = PPOConfig(num_steps=8, num_epochs=1, num_minibatches=1, gradient_chunk=64)
 
 
-def _epochs(blue_scores: bool, iterations: int = 2):
+def _epochs(blue_scores: bool, iterations: int = 2, resume_dir=None):
     """Four 1v1 games in which the ball is about to enter red's goal (``blue_scores``) or blue's, then
-    ``iterations`` training epochs with :data:`STAGES`."""
+    ``iterations`` training epochs with :data:`STAGES` (with ``resume_dir``: the state goes through a checkpoint
+    there, saved and loaded, after every epoch)."""
     env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
     net = ActorCritic()
     state = ppo.init_train_state(jax.random.PRNGKey(0), env, PARAMS, net, PPO, 4, STAGES)
@@ -87,9 +88,15 @@ def _epochs(blue_scores: bool, iterations: int = 2):
     state = state.replace(env_state=game, obs=obs)
     epoch = ppo.make_train_epoch(env, net, get_adversary("static"), PPO, None, 1, STAGES)
     history = []
-    for _ in range(iterations):
+    for k in range(iterations):
         state, metrics = epoch(state, PARAMS)
         history.append((jax.device_get(metrics), jax.device_get(state.env_state.team_size)))
+        if resume_dir is not None:
+            config = TrainConfig(num_envs=4, env=EnvConfig(max_team_size=2), env_params=PARAMS, stages=STAGES,
+                                 ppo=PPO)
+            path = ckpt_lib.save_checkpoint(resume_dir / f"iter_{k}", state.params, config, k + 1,
+                                            train_state=state)
+            state, _ = ckpt_lib.load_train_state(path, jax.eval_shape(lambda s: s, state))
     return state, history
 
 
@@ -105,6 +112,19 @@ def test_won_games_trigger_the_next_stage_whose_settings_reach_the_games():
     for k in DENSE:
         assert float(m2[f"reward/{k}"]) == 0.0  # dense_scale 0 of stage 1
     assert int(state.stage.stage) == 1
+
+
+def test_a_checkpoint_taken_after_the_trigger_resumes_in_the_new_stage(tmp_path):
+    """The trigger's state goes through the checkpoint: resumed after every epoch, the run plays the same
+    stages and ends in the same state as without a break."""
+    straight, history = _epochs(blue_scores=True, iterations=3)
+    resumed, history_resumed = _epochs(blue_scores=True, iterations=3, resume_dir=tmp_path)
+    assert [float(m["curriculum/stage"]) for m, _ in history_resumed] == [0.0, 1.0, 1.0]
+    for (m, sizes), (m_r, sizes_r) in zip(history, history_resumed, strict=True):
+        np.testing.assert_array_equal(sizes, sizes_r)
+        assert float(m["loss/surrogate"]) == float(m_r["loss/surrogate"])
+    for a, b in zip(jax.tree.leaves(straight), jax.tree.leaves(resumed), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_lost_games_keep_the_run_at_its_stage():

@@ -93,9 +93,9 @@ class StageConfig:
 
     trigger_win_rate: float = 0.6
     """Win rate of the training games (all of them, static red teams included) over the last ``window``
-    iterations that moves the run to its next stage. 0.6: in branches of a mixed 1v1-3v3 run
-    (docs/performance.md), moving to 3v3 at a training win rate of 0.64 beat staying mixed in 3v3 games vs the bot
-    (75 vs 43 wins of 200), while moving at 0.39 gained little."""
+    iterations that moves the run to its next stage. Default 0.6: in branches of a mixed 1v1-3v3 run, moving
+    to 3v3 at a training win rate of 0.64 beat staying mixed in 3v3 games against the bot (75 against 43 wins
+    of 200), while moving at 0.39 gained little (docs/performance.md)."""
     window: int = 20
     """Iterations whose finished training games the trigger's win rate covers (only the current stage's)."""
     min_iterations: int = 50
