@@ -157,6 +157,37 @@ def test_params_and_config_validation_name_field_value_range(env3):
 # --------------------------------------------------------------------------------------------------------
 # Rules and rewards
 # --------------------------------------------------------------------------------------------------------
+def test_reward_terms_have_the_values_of_table_2():
+    """Each named term on a hand-made 1v1 scene (batch-last inputs): blue at the origin facing +x moves at 1 m/s
+    toward the ball at (1, 0), which rolls at 2 m/s toward red's goal; red at (2, 0) faces +y (the ball at a
+    bearing of pi/2) and moves at 0.5 m/s toward the ball; blue scored and owns the ball; blue is in a
+    collision. Weighted terms = raw value x weight x reward_scale (dense ones x dense_scale too)."""
+    from marladona.env import reward
+
+    params = make_env(1).default_params.replace(dense_scale=0.5)
+    col = lambda *v: jnp.asarray(v, jnp.float32)[:, None]            # noqa: E731  [A, 1]
+    row = lambda v, dt=jnp.float32: jnp.asarray([v], dt)              # noqa: E731  [1]
+    x = reward.RewardInputs(
+        x=col(0.0, 2.0), y=col(0.0, 0.0), sin=col(0.0, 1.0), cos=col(1.0, 0.0), vx=col(1.0, -0.5),
+        vy=col(0.0, 0.0), bx=row(1.0), by=row(0.0), bvx=row(2.0), bvy=row(0.0), active=col(1, 1) > 0,
+        hl=row(5.0), goal=row(0, jnp.int32), ball_out=row(False, bool), owner_team=row(0, jnp.int32),
+        in_collision=col(1, 0) > 0)
+    raw = {"score": [1.0, -1.0], "ball_out": [0.0, 0.0], "collision": [-1.0, 0.0],
+           "ball_to_goal": [2.0, -2.0], "base_to_ball": [0.0, 0.5],       # blue owns the ball: blue's term is 0
+           "ball_direction": [1.0, float(np.exp(-(np.pi / 2 / params.ball_direction_std) ** 2))]}
+    weight = {"score": params.w_score, "ball_out": params.w_ball_out, "collision": params.w_collision,
+              "ball_to_goal": params.w_ball_to_goal * 0.5, "base_to_ball": params.w_base_to_ball * 0.5,
+              "ball_direction": params.w_ball_direction * 0.5}
+    total, terms = reward.compute_rewards(x, params)
+    assert set(terms) == set(raw)
+    for k, v in raw.items():
+        np.testing.assert_allclose(np.asarray(terms[k]), np.asarray([v]) * weight[k] * params.reward_scale,
+                                   rtol=1e-5, atol=1e-6, err_msg=k)
+    np.testing.assert_allclose(np.asarray(total), sum(np.asarray(t) for t in terms.values()), rtol=1e-6)
+    assert total.shape == (1, 2)                                      # batch-first out: [B, A]
+    assert float(terms["score"][0, 0]) == params.w_score * params.reward_scale > 0    # the goal really pays
+
+
 def test_goal_between_posts_terminates_and_rewards_the_scoring_team(env3):
     params = env3.default_params
     _, step, _ = jitted(env3)
@@ -573,11 +604,13 @@ def test_chunked_step_equals_unchunked_step():
 
 
 @pytest.mark.parametrize("ended", [(1, 6), (0, 2, 3, 5, 7)])
-def test_reset_of_the_ended_games_only_equals_resetting_all(ended):
-    """reset_slots=3: with two ended games only their fresh starts are computed; with five the step falls back to
-    fresh starts for all. Both must equal the plain reset of every game (reset_slots=0)."""
+@pytest.mark.parametrize("chunk, slots", [(0, 3), (4, 1)])
+def test_reset_of_the_ended_games_only_equals_resetting_all(ended, chunk, slots):
+    """reset_slots=3 for the batch (or 1 per chunk of 4 games, i.e. 2 for the batch of 8): with two ended games
+    only their fresh starts are computed; with five the step falls back to fresh starts for all. Both must equal
+    the plain reset of every game (reset_slots=0)."""
     plain = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0, reset_slots=0))
-    few = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=0, reset_slots=3))
+    few = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2, batch_chunk=chunk, reset_slots=slots))
     params = plain.default_params.replace(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
     state, _ = plain.reset(keys(8, 4), params)
     ended = np.asarray(ended)

@@ -56,8 +56,9 @@ class EnvConfig:
     contact_iterations: int = 2
     """Velocity-solver iterations per substep for the rigid contacts."""
     batch_chunk: int = 512
-    """``step`` processes batches larger than this in chunks of this many games (when it divides the batch), which
-    keeps the working set in the CPU cache; 0 disables chunking. Results do not depend on it."""
+    """``step`` runs the physics of batches larger than this in chunks of this many games (when it divides the
+    batch), which keeps the solver's working set in the CPU cache; the rest of the step runs on the whole batch.
+    0 disables chunking. Results do not depend on it."""
     auto_reset: bool = True
     """Reset finished games inside ``step`` (the pre-reset observation is kept in ``info``)."""
     reset_slots: int = 16

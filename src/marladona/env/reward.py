@@ -7,41 +7,49 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from marladona.env.frames import arctan2, team_sign, wrap_angle
+from marladona.env.frames import arctan2, team_sign
 from marladona.env.params import EnvParams
 
 
 class RewardInputs(NamedTuple):
-    """What the reward terms read after a control step (world frame, batch-first)."""
+    """What the reward terms read after a control step: world frame, **batch-last** (``[A, B]`` per agent,
+    ``[B]`` per game), the layout of the physics, so that XLA vectorises along the batch."""
 
-    pose: jax.Array          # [B, A, 3]
-    vel: jax.Array           # [B, A, 3]
-    ball_pos: jax.Array      # [B, 2]
-    ball_vel: jax.Array      # [B, 2]
-    active: jax.Array        # [B, A]
+    x: jax.Array             # [A, B] agent positions
+    y: jax.Array             # [A, B]
+    sin: jax.Array           # [A, B] sine and cosine of the agents' yaw
+    cos: jax.Array           # [A, B]
+    vx: jax.Array            # [A, B] agent linear velocities
+    vy: jax.Array            # [A, B]
+    bx: jax.Array            # [B] ball position and velocity
+    by: jax.Array            # [B]
+    bvx: jax.Array           # [B]
+    bvy: jax.Array           # [B]
+    active: jax.Array        # [A, B]
     hl: jax.Array            # [B] half field length
     goal: jax.Array          # [B] int32 team that scored this step (0 blue, 1 red) or -1
     ball_out: jax.Array      # [B] bool the ball left the field this step
     owner_team: jax.Array    # [B] int32 team owning the ball after the step, or -1
-    in_collision: jax.Array  # [B, A] bool
+    in_collision: jax.Array  # [A, B] bool
 
 
-def _agent_team(num_agents: int) -> jax.Array:
-    return jnp.asarray(team_sign(num_agents) < 0, jnp.int32)  # [A] 0 blue, 1 red
+def _agent_team(num_agents: int) -> np.ndarray:
+    return (team_sign(num_agents) < 0).astype(np.int32)[:, None]          # [A, 1] 0 blue, 1 red
 
 
 def score(x: RewardInputs) -> jax.Array:
     """+1 to every agent of the team that scored this step, -1 to every agent of the other team (shared)."""
-    team = _agent_team(x.pose.shape[1])
-    scored = x.goal[:, None] == team[None]
-    conceded = (x.goal[:, None] >= 0) & ~scored
+    team = _agent_team(x.x.shape[0])
+    scored = x.goal[None] == team
+    conceded = (x.goal[None] >= 0) & ~scored
     return scored.astype(jnp.float32) - conceded.astype(jnp.float32)
 
 
 def ball_out(x: RewardInputs) -> jax.Array:
     """-1 to every agent when the ball left the field this step (shared by both teams)."""
-    return -jnp.broadcast_to(x.ball_out[:, None], x.active.shape).astype(jnp.float32)
+    return -jnp.broadcast_to(x.ball_out[None], x.active.shape).astype(jnp.float32)
 
 
 def collision(x: RewardInputs) -> jax.Array:
@@ -51,28 +59,29 @@ def collision(x: RewardInputs) -> jax.Array:
 
 def ball_to_goal(x: RewardInputs) -> jax.Array:
     """Ball velocity along the unit vector from the ball to the opponent goal centre (m/s, shared by the team)."""
-    sign = jnp.asarray(team_sign(x.pose.shape[1]))                        # +1 blue attacks +x
+    sign = team_sign(x.x.shape[0])[:, None]                                # [A, 1] +1: blue attacks +x
     # Components written out: reductions over a trailing axis of 2 are slow on a CPU.
-    dx = sign[None] * x.hl[:, None] - x.ball_pos[:, 0:1]                  # [B, A]
-    dy = jnp.broadcast_to(-x.ball_pos[:, 1:2], dx.shape)
+    dx = sign * x.hl[None] - x.bx[None]                                   # [A, B]
+    dy = jnp.broadcast_to(-x.by[None], dx.shape)
     inv = 1.0 / (jnp.sqrt(dx * dx + dy * dy) + 1e-6)
-    return (dx * inv) * x.ball_vel[:, 0:1] + (dy * inv) * x.ball_vel[:, 1:2]
+    return (dx * inv) * x.bvx[None] + (dy * inv) * x.bvy[None]
 
 
 def base_to_ball(x: RewardInputs) -> jax.Array:
     """Agent velocity toward the ball (m/s), only while the agent's team does not own the ball (individual)."""
-    dx = x.ball_pos[:, 0:1] - x.pose[..., 0]
-    dy = x.ball_pos[:, 1:2] - x.pose[..., 1]
+    dx = x.bx[None] - x.x
+    dy = x.by[None] - x.y
     inv = 1.0 / (jnp.sqrt(dx * dx + dy * dy) + 1e-6)
-    v = (dx * inv) * x.vel[..., 0] + (dy * inv) * x.vel[..., 1]
-    team = _agent_team(x.pose.shape[1])
-    return jnp.where(x.owner_team[:, None] == team[None], 0.0, v)
+    v = (dx * inv) * x.vx + (dy * inv) * x.vy
+    return jnp.where(x.owner_team[None] == _agent_team(x.x.shape[0]), 0.0, v)
 
 
 def ball_direction(x: RewardInputs, std) -> jax.Array:
-    """exp(-(bearing to the ball / std)^2): rewards facing the ball (individual)."""
-    bearing = wrap_angle(arctan2(x.ball_pos[:, 1:2] - x.pose[..., 1], x.ball_pos[:, 0:1] - x.pose[..., 0])
-                         - x.pose[..., 2])
+    """exp(-(bearing to the ball / std)^2): rewards facing the ball (individual). The bearing is the angle of
+    the ball in the agent's body frame, in [-pi, pi]."""
+    dx = x.bx[None] - x.x
+    dy = x.by[None] - x.y
+    bearing = arctan2(-x.sin * dx + x.cos * dy, x.cos * dx + x.sin * dy)
     return jnp.exp(-((bearing / std) ** 2))
 
 
@@ -81,7 +90,7 @@ DENSE_TERMS = ("ball_to_goal", "base_to_ball", "ball_direction")
 
 
 def compute_rewards(x: RewardInputs, params: EnvParams) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Weighted sum ``[B, A]`` and the weighted terms (inactive slots are 0)."""
+    """Weighted sum ``[B, A]`` and the weighted terms ``[B, A]`` (inactive slots are 0), from batch-last inputs."""
     dense = params.dense_scale
     raw = {
         "score": (score(x), params.w_score),
@@ -93,4 +102,4 @@ def compute_rewards(x: RewardInputs, params: EnvParams) -> tuple[jax.Array, dict
     }
     terms = {k: jnp.where(x.active, v * (w * params.reward_scale), 0.0) for k, (v, w) in raw.items()}
     total = sum(terms.values())
-    return total, terms
+    return total.T, {k: v.T for k, v in terms.items()}

@@ -223,24 +223,32 @@ class SoccerEnv:
                              f"{tuple(actions.shape)}")
         if external is None:
             external = ExternalControl.none(batch, a)
+        return self._step(keys, state, actions, external, params)
+
+    def _physics(self, state: GameState, actions, external: ExternalControl, params: EnvParams):
+        """The physics of one control step (all substeps, with the ball ruling of each), batch-last.
+
+        Games are independent: a batch larger than ``EnvConfig.batch_chunk`` (and a multiple of it) runs as a
+        ``lax.map`` over chunks of that many games, which keeps the substeps' working set in the CPU cache
+        (same result). The rest of the step runs on the whole batch."""
+        batch = state.batch_size
         chunk = self.config.batch_chunk
         if chunk and batch > chunk and batch % chunk == 0:
-            # Games are independent: run them in cache-sized chunks (same result, better memory locality).
             def split(x):
                 return x.reshape((batch // chunk, chunk) + x.shape[1:])
 
-            out = jax.lax.map(lambda args: self._step(*args, params),
-                              jax.tree.map(split, (keys, state, actions, external)))
-            return jax.tree.map(lambda x: x.reshape((batch,) + x.shape[2:]), out)
-        return self._step(keys, state, actions, external, params)
+            def one(args):
+                bodies, ruling = self._physics_chunk(*args, params)
+                return jax.tree.map(lambda x: jnp.moveaxis(x, -1, 0), (bodies, ruling))     # batch first
 
-    def _step(self, keys, state: GameState, actions, external: ExternalControl, params: EnvParams):
+            out = jax.lax.map(one, jax.tree.map(split, (state, actions, external)))
+            return jax.tree.map(lambda x: jnp.moveaxis(x.reshape((batch,) + x.shape[2:]), 0, -1), out)
+        return self._physics_chunk(state, actions, external, params)
+
+    def _physics_chunk(self, state: GameState, actions, external: ExternalControl, params: EnvParams):
         cfg = self.config
-        batch, a = state.batch_size, self.num_agents
-        k_obs, k_reset = _split2(keys)
+        batch = state.batch_size
         hl, hw, ghw = spawn.field_geometry(params, state.field_level)
-
-        # --- commands, batch-last ---------------------------------------------------------------------
         act = jnp.clip(actions, -1.0, 1.0)
         vx, vy = physics.disc_remap(act[..., 0], act[..., 1])
         vx = jnp.where(vx >= 0, vx * params.max_speed_forward, vx * params.max_speed_backward)
@@ -266,7 +274,15 @@ class SoccerEnv:
 
         ruling0 = referee.BallRuling(goal=jnp.full((batch,), referee.NO_GOAL, jnp.int32),
                                      out=jnp.zeros((batch,), jnp.int32))
-        bodies, ruling = jax.lax.fori_loop(0, cfg.substeps, sub, (physics.with_trig(bodies), ruling0))
+        return jax.lax.fori_loop(0, cfg.substeps, sub, (physics.with_trig(bodies), ruling0))
+
+    def _step(self, keys, state: GameState, actions, external: ExternalControl, params: EnvParams):
+        cfg = self.config
+        a = self.num_agents
+        k_obs, k_reset = _split2(keys)
+        hl, hw, ghw = spawn.field_geometry(params, state.field_level)
+        bodies, ruling = self._physics(state, actions, external, params)
+        active_t = state.active.T
         pose = jnp.stack([bodies.x.T, bodies.y.T, bodies.th.T], -1)
         vel = jnp.stack([bodies.vx.T, bodies.vy.T, bodies.w.T], -1)
         pose = jnp.where(state.active[..., None], pose, state.pose)
@@ -295,8 +311,9 @@ class SoccerEnv:
 
         # --- rewards ------------------------------------------------------------------------------------
         rew, terms = reward.compute_rewards(reward.RewardInputs(
-            pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, active=state.active, hl=hl,
-            goal=ruling.goal, ball_out=went_out, owner_team=owner_team, in_collision=in_coll), params)
+            x=bodies.x, y=bodies.y, sin=bodies.sin, cos=bodies.cos, vx=bodies.vx, vy=bodies.vy,
+            bx=bodies.bx, by=bodies.by, bvx=bodies.bvx, bvy=bodies.bvy, active=active_t, hl=hl,
+            goal=ruling.goal, ball_out=went_out, owner_team=owner_team, in_collision=in_coll.T), params)
 
         pose_hist = jnp.concatenate([state.pose[:, None], state.pose_hist], axis=1)[:, : cfg.history - 1]
         stepped = state.replace(pose=pose, vel=vel, ball_pos=ball_pos, ball_vel=ball_vel, time=time,
@@ -342,7 +359,10 @@ class SoccerEnv:
                                  final_obs)
             return state, clean
 
-        slots = self.config.reset_slots
+        cfg = self.config
+        slots = cfg.reset_slots
+        if cfg.batch_chunk and batch > cfg.batch_chunk and batch % cfg.batch_chunk == 0:
+            slots *= batch // cfg.batch_chunk                                # reset_slots per chunk of games
         if slots == 0 or slots >= batch:
             return reset_all(None)
 
