@@ -232,10 +232,10 @@ class SoccerEnv:
         ``lax.map`` over chunks of that many games, which keeps the substeps' working set in the CPU cache
         (same result). The rest of the step runs on the whole batch."""
         batch = state.batch_size
-        chunk = self.config.batch_chunk
-        if chunk and batch > chunk and batch % chunk == 0:
+        chunks = self._num_chunks(batch)
+        if chunks > 1:
             def split(x):
-                return x.reshape((batch // chunk, chunk) + x.shape[1:])
+                return x.reshape((chunks, batch // chunks) + x.shape[1:])
 
             def one(args):
                 bodies, ruling = self._physics_chunk(*args, params)
@@ -244,6 +244,11 @@ class SoccerEnv:
             out = jax.lax.map(one, jax.tree.map(split, (state, actions, external)))
             return jax.tree.map(lambda x: jnp.moveaxis(x.reshape((batch,) + x.shape[2:]), 0, -1), out)
         return self._physics_chunk(state, actions, external, params)
+
+    def _num_chunks(self, batch: int) -> int:
+        """Chunks of ``EnvConfig.batch_chunk`` games the physics of a ``batch`` runs in (1: not chunked)."""
+        chunk = self.config.batch_chunk
+        return batch // chunk if chunk and batch > chunk and batch % chunk == 0 else 1
 
     def _physics_chunk(self, state: GameState, actions, external: ExternalControl, params: EnvParams):
         cfg = self.config
@@ -359,10 +364,7 @@ class SoccerEnv:
                                  final_obs)
             return state, clean
 
-        cfg = self.config
-        slots = cfg.reset_slots
-        if cfg.batch_chunk and batch > cfg.batch_chunk and batch % cfg.batch_chunk == 0:
-            slots *= batch // cfg.batch_chunk                                # reset_slots per chunk of games
+        slots = self.config.reset_slots * self._num_chunks(batch)            # reset_slots per chunk of games
         if slots == 0 or slots >= batch:
             return reset_all(None)
 
