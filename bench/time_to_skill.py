@@ -84,6 +84,11 @@ def export_best(run_dir: Path, export: Path) -> dict:
     on_disk = {int(p.name.split("_")[1]): p for p in ckpt_lib.list_checkpoints(run_dir)}
     candidates = [row for row in curve if row["iteration"] in on_disk]
     summary: dict = {"evaluations": len(curve)}
+    metrics = read_metrics(run_dir) if (run_dir / "metrics.jsonl").is_file() else []
+    if metrics:  # how fast the host trained: the curve's minutes mean little without it
+        rates = sorted(m["perf/agent_steps_per_s"] for m in metrics)
+        summary.update(iterations=len(metrics), median_agent_steps_per_s=round(rates[len(rates) // 2], 1),
+                       devices=load_run_config(run_dir).devices)
     if curve:
         best = max(curve, key=_rank)
         summary.update(best_win_rate=best["win_rate"], best_at_train_s=best["train_s"],
