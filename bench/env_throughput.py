@@ -31,6 +31,7 @@ The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -52,10 +53,15 @@ MIN_CALLS = 5
 shared machine's stalls (one call taking many times longer) do not move."""
 
 
-def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1) -> float:
+def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1,
+               contact_iterations: int | None = None) -> float:
     """Env steps per second of SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU
-    devices (``marladona.parallel.over_devices``; 1 = the plain call)."""
-    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=TEAM))
+    devices (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver
+    iterations per substep (default: ``EnvConfig``'s)."""
+    config = marladona.EnvConfig(max_team_size=TEAM)
+    if contact_iterations is not None:
+        config = dataclasses.replace(config, contact_iterations=contact_iterations)
+    env = marladona.SoccerEnv(config)
     params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
     num_agents = env.num_agents
 
@@ -167,6 +173,9 @@ def main() -> None:
     ap.add_argument("--devices", type=int, default=None,
                     help="XLA CPU devices for ours (default: one per core); batches that are not a multiple of it "
                          "run on one device. Ours is measured on one device and, when this is > 1, on all of them")
+    ap.add_argument("--contact-iterations", type=int, default=None,
+                    help="contact-solver iterations per substep for ours (default: EnvConfig's, "
+                         f"{marladona.EnvConfig().contact_iterations})")
     args = ap.parse_args()
     if args.vmas_worker is not None:
         try:
@@ -179,18 +188,23 @@ def main() -> None:
         return
 
     devices = par.use_host_devices(args.devices)   # before JAX's first computation
+    contact_iterations = (marladona.EnvConfig().contact_iterations if args.contact_iterations is None
+                          else args.contact_iterations)
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}")
+          f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}, "
+          f"ours with {contact_iterations} contact iteration(s) per substep")
     ours, theirs = {}, {}
     vmas_missing = False
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
     one = {}
     for batch in args.batches:
-        one[batch] = ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup)
+        one[batch] = ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup,
+                                              contact_iterations=args.contact_iterations)
         print(f"{'ours':<6} {batch:>6} {one[batch]:>14,.0f} {one[batch] * 2 * TEAM:>15,.0f}   (1 device)", flush=True)
         if devices > 1 and batch % devices == 0:
-            ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup, devices)
+            ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup, devices,
+                                     args.contact_iterations)
             print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}   "
                   f"({devices} devices: {ours[batch] / one[batch]:.2f}x one device)", flush=True)
         if not args.no_vmas and not vmas_missing:
@@ -216,7 +230,8 @@ def main() -> None:
                       "ratio_vs_vmas": None if v is None else round(ours[b] / v, 2),
                       "ours_devices": devices if b % devices == 0 else 1,
                       "ours_one_device_env_steps_per_s": round(one[b], 1),
-                      "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2)}))
+                      "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2),
+                      "contact_iterations": contact_iterations}))
 
 
 if __name__ == "__main__":

@@ -76,6 +76,22 @@ SCENES = [
     # normal approach speed and drifts ~5 cm from it over the remaining 2 s (docs/fidelity.md).
     Scene("ball_wall_inelastic", duration=3.0, ball_pos=(0.5, 1.5), ball_vel=(0.4, 0.8), ball_damping=0.3,
           impact_speed=0.6, bound=0.07),
+    # Multi-contact scenes (docs/fidelity.md, "Coupled contacts"): agent A pushes agent B into the end wall;
+    # A pushes B, which pushes C, slightly off-axis.
+    Scene("push_into_wall", duration=3.0, agent_pose=[(1.8, 0.3, 0.0), (2.3, 0.3, 0.0)],
+          agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.6, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))]]),
+    Scene("chain", duration=3.0, agent_pose=[(-1.0, 0.0, 0.0), (-0.6, 0.0, 0.0), (-0.39, 0.01, 0.0)],
+          agent_vel=[(0.0, 0.0, 0.0)] * 3,
+          agent_cmd=[[(0.0, (0.6, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))]]),
+    # The light ball between heavy bodies: the Jacobi solver transfers momentum through the ball at the ball's
+    # mass per iteration, so the pushing agent overruns it (docs/fidelity.md).
+    Scene("pin_ball_wall", duration=3.0, agent_pose=[(0.5, 1.2, math.pi / 2)], agent_vel=[(0.0, 0.0, 0.0)],
+          agent_cmd=[[(0.0, (0.5, 0.0, 0.0))]], ball_pos=(0.5, 1.352),
+          known_issue="the ball pinned between a pushing agent and a wall ends up inside the agent"),
+    Scene("ball_squeeze", duration=3.0, agent_pose=[(-0.6, 0.0, 0.0), (0.6, 0.03, math.pi)],
+          agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.5, 0.0, 0.0))], [(0.0, (0.4, 0.0, 0.0))]],
+          ball_pos=(0.0, 0.0),
+          known_issue="the ball squeezed between two agents sinks into them by up to 5 cm"),
 ]
 
 
@@ -93,8 +109,9 @@ def _cmd_at(schedule, t: float) -> tuple[float, float, float]:
 
 # --- ours -----------------------------------------------------------------------------------------------
 
-def run_ours(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
-    """Agent poses ``[n, A, 3]`` and ball positions ``[n, 2]`` after each of the ``n`` substeps."""
+def run_ours(scene: Scene, iterations: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Agent poses ``[n, A, 3]`` and ball positions ``[n, 2]`` after each of the ``n`` substeps (``iterations``
+    contact iterations per substep; default: ``EnvConfig``'s)."""
     params = _params(scene)
     dt = params.dt
     n = int(round(scene.duration / dt))
@@ -114,7 +131,7 @@ def run_ours(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
                             bx=jnp.array([ball[0]]), by=jnp.array([ball[1]]),
                             bvx=jnp.array([scene.ball_vel[0]]), bvy=jnp.array([scene.ball_vel[1]]))
     zeros = jnp.zeros((num_a, 1))
-    iterations = EnvConfig().contact_iterations
+    iterations = EnvConfig().contact_iterations if iterations is None else iterations
     damping = jnp.array([scene.ball_damping], jnp.float32)
 
     @jax.jit
@@ -297,10 +314,11 @@ def _path_length(xy: np.ndarray, start: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=-1)))
 
 
-def compare(scene: Scene) -> dict:
-    """Per moving body: path length (MuJoCo), max position error, relative error; plus the yaw error."""
-    ours_a, ours_b = run_ours(scene)
-    mj_a, mj_b = run_mujoco(scene)
+def compare(scene: Scene, iterations: int | None = None, mujoco_run=None) -> dict:
+    """Per moving body: path length (MuJoCo), max position error, relative error; plus the yaw error
+    (``iterations`` contact iterations for ours; ``mujoco_run``: a :func:`run_mujoco` result to reuse)."""
+    ours_a, ours_b = run_ours(scene, iterations)
+    mj_a, mj_b = run_mujoco(scene) if mujoco_run is None else mujoco_run
     rows = {}
     for i, pose0 in enumerate(scene.agent_pose):
         length = _path_length(mj_a[:, i, :2], np.array(pose0[:2]))
@@ -342,11 +360,49 @@ def test_mujoco_scene_is_sensitive_to_the_physics():
     assert err / _path_length(mj_a[:, 0, :2], np.zeros(2)) > scene.bound
 
 
-if __name__ == "__main__":
-    print("| scene | body | path (m) | max error (m) | error / path | yaw error (rad) | bound |")
-    print("|---|---|---|---|---|---|---|")
+def max_penetration(scene: Scene, agents: np.ndarray, balls: np.ndarray) -> float:
+    """Largest overlap (m) of two agents or of an agent and the ball over a trajectory of the scene."""
+    p = _params(scene)
+    worst = 0.0
+    for i in range(len(scene.agent_pose)):
+        for j in range(i + 1, len(scene.agent_pose)):
+            d = np.linalg.norm(agents[:, i, :2] - agents[:, j, :2], axis=-1)
+            worst = max(worst, float(np.max(2 * p.agent_radius - d)))
+        if scene.ball_pos is not None:
+            d = np.linalg.norm(agents[:, i, :2] - balls, axis=-1)
+            worst = max(worst, float(np.max(p.agent_radius + p.ball_radius - d)))
+    return worst
+
+
+def _main(argv: list[str]) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Print the comparison table of docs/fidelity.md.")
+    ap.add_argument("--iterations", type=int, nargs="+", default=None,
+                    help="contact iterations to compare (default: EnvConfig's); several give one column each")
+    args = ap.parse_args(argv)
+    its = args.iterations or [EnvConfig().contact_iterations]
+    head = " | ".join(f"error / path ({k} it.)" for k in its)
+    print(f"| scene | body | path (m) | max error (m) | {head} | yaw error (rad) | bound |")
+    print("|---|---|---|---|" + "---|" * len(its) + "---|---|")
+    pens = []
     for s in SCENES:
-        for body, r in compare(s).items():
+        mj = run_mujoco(s)
+        rows = [compare(s, k, mj) for k in its]
+        for body, r in rows[0].items():
             yaw = f"{r['yaw_err_rad']:.4f} of {r['turned_rad']:.2f}" if "yaw_err_rad" in r else "-"
-            print(f"| {s.name} | {body} | {r['path_m']:.3f} | {r['max_err_m']:.4f} | "
-                  f"{100 * r['rel_err']:.2f} % | {yaw} | {100 * s.bound:.0f} % |")
+            errs = " | ".join(f"{100 * rk[body]['rel_err']:.2f} %" for rk in rows)
+            print(f"| {s.name} | {body} | {r['path_m']:.3f} | {r['max_err_m']:.4f} | {errs} | {yaw} | "
+                  f"{100 * s.bound:.0f} %{' (known issue)' if s.known_issue else ''} |")
+        if len(s.agent_pose) + (s.ball_pos is not None) > 1:
+            pens.append((s.name, max_penetration(s, *mj), [max_penetration(s, *run_ours(s, k)) for k in its]))
+    print("\n| scene | max overlap MuJoCo (mm) | " + " | ".join(f"ours, {k} it. (mm)" for k in its) + " |")
+    print("|---|---|" + "---|" * len(its))
+    for name, mj_pen, ours_pen in pens:
+        print(f"| {name} | {1000 * mj_pen:.1f} | " + " | ".join(f"{1000 * x:.1f}" for x in ours_pen) + " |")
+
+
+if __name__ == "__main__":
+    import sys
+
+    _main(sys.argv[1:])

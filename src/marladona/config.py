@@ -53,8 +53,10 @@ class EnvConfig:
     """H: number of time steps of neighbour poses in the observation (current one included)."""
     substeps: int = 4
     """Physics substeps per control step (decimation); the control period is ``substeps * EnvParams.dt``."""
-    contact_iterations: int = 2
-    """Velocity-solver iterations per substep for the rigid contacts."""
+    contact_iterations: int = 1
+    """Velocity-solver iterations per substep for the rigid contacts (projected Jacobi). One resolves every
+    single contact exactly; coupled ones (the ball squeezed between agents) stay partly resolved at any count
+    that fits a step, and 2 let the ball sink deeper into the agents in play than 1 (docs/fidelity.md)."""
     batch_chunk: int = 512
     """``step`` runs the physics of batches larger than this in chunks of this many games (when it divides the
     batch), which keeps the solver's working set in the CPU cache; the rest of the step runs on the whole batch.
