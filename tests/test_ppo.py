@@ -164,7 +164,8 @@ def test_chunked_gradient_equals_single_pass():
     net, params, batch = _real_batch(256)
     config = PPOConfig()
     opt = ppo.make_optimizer(config)
-    step = functools.partial(ppo.update_minibatch, network=net, optimizer=opt, config=config)
+    step = jax.jit(functools.partial(ppo.update_minibatch, network=net, optimizer=opt, config=config),
+                   static_argnames=("chunk_rows",))
     one = step(params, opt.init(params), jnp.asarray(1e-3), batch)
     chunked = step(params, opt.init(params), jnp.asarray(1e-3), batch, chunk_rows=64)
     for a, b in zip(jax.tree.leaves(one[0]), jax.tree.leaves(chunked[0]), strict=True):
