@@ -83,15 +83,17 @@ SCENES = [
     Scene("chain", duration=3.0, agent_pose=[(-1.0, 0.0, 0.0), (-0.6, 0.0, 0.0), (-0.39, 0.01, 0.0)],
           agent_vel=[(0.0, 0.0, 0.0)] * 3,
           agent_cmd=[[(0.0, (0.6, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))]]),
-    # The light ball between heavy bodies: the Jacobi solver transfers momentum through the ball at the ball's
-    # mass per iteration, so the pushing agent overruns it (docs/fidelity.md).
+    # The light ball between heavy bodies (docs/fidelity.md, "Coupled contacts"). An agent drives the ball into
+    # the side wall and keeps pushing: while pushing, ours runs up to 1.8 cm behind MuJoCo's (the same without
+    # the squeezed ball's solver mass, so it is the pushing phase, not traced further); at rest both stop with
+    # the ball between agent and wall, within 3 mm.
     Scene("pin_ball_wall", duration=3.0, agent_pose=[(0.5, 1.2, math.pi / 2)], agent_vel=[(0.0, 0.0, 0.0)],
-          agent_cmd=[[(0.0, (0.5, 0.0, 0.0))]], ball_pos=(0.5, 1.352),
-          known_issue="the ball pinned between a pushing agent and a wall ends up inside the agent"),
+          agent_cmd=[[(0.0, (0.5, 0.0, 0.0))]], ball_pos=(0.5, 1.352), bound=0.03),
     Scene("ball_squeeze", duration=3.0, agent_pose=[(-0.6, 0.0, 0.0), (0.6, 0.03, math.pi)],
           agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.5, 0.0, 0.0))], [(0.0, (0.4, 0.0, 0.0))]],
           ball_pos=(0.0, 0.0),
-          known_issue="the ball squeezed between two agents sinks into them by up to 5 cm"),
+          known_issue="MuJoCo squeezes the light ball out sideways at once; ours holds it as a spacer between "
+                      "the pushing agents, and it escapes later and elsewhere"),
 ]
 
 
@@ -348,6 +350,16 @@ def test_trajectories_agree_with_mujoco(scene):
         assert r["rel_err"] < scene.bound, f"{scene.name}/{body}: {r}"
         if "turned_rad" in r and r["turned_rad"] > 0.5:
             assert r["yaw_err_rad"] < scene.bound * r["turned_rad"], f"{scene.name}/{body}: {r}"
+
+
+@pytest.mark.parametrize("name", ["pin_ball_wall", "ball_squeeze"])
+def test_squeezed_ball_stays_outside_the_agents(name):
+    """The ball between a pushing agent and a wall, or between two agents, overlaps them by less than 1 cm (MuJoCo:
+    about 1 mm); without the squeezed ball's solver mass (``ball_coupled_mass``) the agents overran it."""
+    scene = next(s for s in SCENES if s.name == name)
+    assert max_penetration(scene, *run_ours(scene)) < 0.01
+    light = Scene(**{**scene.__dict__, "overrides": {"ball_coupled_mass": EnvParams().ball_mass}})
+    assert max_penetration(light, *run_ours(light)) > 0.03
 
 
 def test_mujoco_scene_is_sensitive_to_the_physics():

@@ -96,6 +96,12 @@ class EnvParams:
     """Ball radius (m)."""
     ball_mass: float = 0.044
     """Ball mass (kg)."""
+    ball_coupled_mass: float = 27.4
+    """Mass (kg) the contact solver gives the ball while two or more of its contacts (agents, walls, posts) are
+    touching or close within the substep. Squeezed between heavy bodies, the light ball is a rigid spacer that
+    stops them, which a Jacobi sweep cannot pass on at the ball's own mass: agents overran the squeezed ball by
+    up to 5 cm (docs/fidelity.md, "Coupled contacts"). 5x the agent mass, so that one sweep stops an agent at
+    it. Set it to ``ball_mass`` to turn this off."""
     ball_damping_min: float = 0.29
     """Lower bound of the ball's rolling-resistance decay rate (1/s), drawn per game at reset. The public code's
     rolling torque c in (6e-5, 1e-4) N m s on a rolling 0.044 kg ball is this linear decay in (0.29, 0.48)."""
@@ -233,8 +239,9 @@ class EnvParams:
         check_int("EnvParams.field_level_min", self.field_level_min, 0, self.num_levels - 1)
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
-        for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass", "dt",
-                     "max_speed_forward", "max_speed_backward", "max_speed_lateral", "max_yaw_rate",
+        for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass",
+                     "ball_coupled_mass", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
+                     "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",
                      "ref_half_length", "ref_half_width", "ball_direction_std"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None, lo_open=True)

@@ -151,9 +151,10 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     act = jnp.concatenate([active, jnp.ones((1, batch), bool)], 0)
     is_ball = np.arange(n_bodies) == num_a                                             # [N] static
     radius = jnp.where(jnp.asarray(is_ball), params.ball_radius, params.agent_radius)[:, None]  # [N, 1]
-    # Inverse masses and inertias are constants per body type: inactive bodies have no contacts at all.
-    inv_m = jnp.where(jnp.asarray(is_ball), 1.0 / params.ball_mass, 1.0 / params.agent_mass)[:, None]
+    # Inverse inertias are constants per body type (inactive bodies have no contacts at all); so are the inverse
+    # masses, but for the ball's while it is squeezed (below).
     inv_i = jnp.where(jnp.asarray(is_ball), 0.0, 1.0 / params.agent_inertia)[:, None]     # ball: no spin
+    dt = params.dt
 
     # ---- disc-disc contacts [P, B]; n points from i to j ---------------------------------------------
     pi, pj, inc_np = _pair_tables(n_bodies)
@@ -173,8 +174,6 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     mu = jnp.where(ball_pair, params.friction_ball, params.friction_agent_agent)
     vn0 = (vx[pj] - vx[pi]) * nx + (vy[pj] - vy[pi]) * ny
     target = _normal_target(sep, vn0, rest, params)
-    inv_kn = 1.0 / (inv_m[pi] + inv_m[pj])                                              # [P, 1]
-    inv_kt = 1.0 / (inv_m[pi] + inv_m[pj] + ri * ri * inv_i[pi] + rj * rj * inv_i[pj])
 
     # ---- static contacts [3, N, B]: nearest end wall, side wall, goal post; n from obstacle into body ----
     sx = jnp.where(px >= 0, 1.0, -1.0)
@@ -194,8 +193,27 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     s_mu = jnp.where(jnp.asarray(is_ball), params.friction_ball, params.friction_static)[None, :, None]
     s_vn0 = vx[None] * s_nx + vy[None] * s_ny
     s_target = _normal_target(s_sep, s_vn0, params.restitution_static, params)
-    s_inv_kn = (1.0 / inv_m)[None]                                                        # [1, N, 1]
-    s_inv_kt = (1.0 / (inv_m + radius * radius * inv_i))[None]
+
+    # ---- the squeezed ball: a rigid spacer -----------------------------------------------------------
+    # A Jacobi sweep passes momentum through a body at most at that body's mass, so heavy agents pushing on
+    # the light ball from two sides (or against a wall) would overrun it. While two or more of the ball's
+    # contacts are touching or close within this substep, the solver gives it ``ball_coupled_mass``.
+    ball_rows = np.flatnonzero(pj == num_a)                                               # static
+    closing = lambda gap, vn: gap + dt * jnp.minimum(vn, 0.0) < params.contact_slop
+    touches = (jnp.sum((pair & closing(sep, vn0))[ball_rows], axis=0)
+               + jnp.sum((s_act & closing(s_sep, s_vn0))[:, num_a], axis=0))               # [B]
+    squeezed = touches >= 2
+    m_ball = jnp.where(squeezed, params.ball_coupled_mass, params.ball_mass)                # [B]
+    inv_m_ball = jnp.where(squeezed, 1.0 / params.ball_coupled_mass, 1.0 / params.ball_mass)
+    inv_m = jnp.concatenate([jnp.full((num_a, batch), 1.0 / params.agent_mass), inv_m_ball[None]], 0)  # [N, B]
+    # Effective masses: constants for agent pairs, one value per game for the ball's rows (no [P, B] division).
+    inv_ma, r2i = 1.0 / params.agent_mass, params.agent_radius ** 2 / params.agent_inertia
+    is_ball_row = jnp.asarray(pj == num_a)[:, None]                                        # [P, 1] static
+    inv_kn = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball))[None], 1.0 / (2.0 * inv_ma))      # [P, B]
+    inv_kt = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball + r2i))[None], 1.0 / (2.0 * inv_ma + 2.0 * r2i))
+    agent_kt = 1.0 / (inv_ma + r2i)
+    s_inv_kn = jnp.concatenate([jnp.full((num_a, batch), params.agent_mass), m_ball[None]], 0)[None]   # [1, N, B]
+    s_inv_kt = jnp.concatenate([jnp.full((num_a, batch), agent_kt), m_ball[None]], 0)[None]
 
     def body(_, carry):
         vx, vy, w, lam, mu_acc, s_lam, s_mu_acc = carry
