@@ -249,3 +249,20 @@ def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
     assert cli.main(["evaluate", "--checkpoint", str(path), "--opponent", "bot", "--games", "4", "--json"]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
+
+
+def test_configs_saved_before_the_squeezed_ball_mass_keep_the_light_ball():
+    """A config saved before ``EnvParams.ball_coupled_mass`` existed loads with the ball's own mass there, the
+    physics it was trained with; a config that has the field keeps its value."""
+    from marladona.train.config import config_from_saved, config_to_dict
+
+    data = config_to_dict(TrainConfig())
+    del data["env_params"]["ball_coupled_mass"]
+    old = config_from_saved(data)
+    assert old.env_params.ball_coupled_mass == old.env_params.ball_mass
+    assert config_from_saved(config_to_dict(TrainConfig())).env_params.ball_coupled_mass == 27.4
+    from pathlib import Path
+
+    _, shipped = marladona.load_checkpoint(Path(__file__).resolve().parents[1] / "pretrained" / "3v3")
+    assert shipped.env_params.ball_coupled_mass == shipped.env_params.ball_mass
+    assert shipped.env.contact_iterations == 2

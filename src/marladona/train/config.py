@@ -259,8 +259,11 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
 
 def config_from_saved(data: dict[str, Any]) -> TrainConfig:
     """A :class:`TrainConfig` from a saved ``config.json`` or checkpoint: fields added since are given the value
-    that reproduces what such a run did (one device, no stages)."""
+    that reproduces what such a run did (one device, no stages, the ball's own mass in the contact solver)."""
     data = dict(data)
     data.setdefault("devices", 1)
     data.setdefault("stages", config_to_dict(StageConfig.off()))
+    if isinstance(data.get("env_params"), dict):
+        env_params = data["env_params"] = dict(data["env_params"])
+        env_params.setdefault("ball_coupled_mass", env_params.get("ball_mass", EnvParams().ball_mass))
     return config_from_dict(TrainConfig, data)
