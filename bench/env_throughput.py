@@ -200,11 +200,11 @@ def main() -> None:
     one = {}
     for batch in args.batches:
         one[batch] = ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup,
-                                              contact_iterations=args.contact_iterations)
+                                              contact_iterations=contact_iterations)
         print(f"{'ours':<6} {batch:>6} {one[batch]:>14,.0f} {one[batch] * 2 * TEAM:>15,.0f}   (1 device)", flush=True)
         if devices > 1 and batch % devices == 0:
             ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup, devices,
-                                     args.contact_iterations)
+                                     contact_iterations)
             print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}   "
                   f"({devices} devices: {ours[batch] / one[batch]:.2f}x one device)", flush=True)
         if not args.no_vmas and not vmas_missing:

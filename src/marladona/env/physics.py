@@ -198,17 +198,16 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     # A Jacobi sweep passes momentum through a body at most at that body's mass, so heavy agents pushing on
     # the light ball from two sides (or against a wall) would overrun it. While two or more of the ball's
     # contacts are touching or close within this substep, the solver gives it ``ball_coupled_mass``.
-    ball_rows = np.flatnonzero(pj == num_a)                                               # static
+    ball_row = pj == num_a                                                                # [P] static
     closing = lambda gap, vn: gap + dt * jnp.minimum(vn, 0.0) < params.contact_slop
-    touches = (jnp.sum((pair & closing(sep, vn0))[ball_rows], axis=0)
+    touches = (jnp.sum((pair & closing(sep, vn0))[ball_row], axis=0)
                + jnp.sum((s_act & closing(s_sep, s_vn0))[:, num_a], axis=0))               # [B]
-    squeezed = touches >= 2
-    m_ball = jnp.where(squeezed, params.ball_coupled_mass, params.ball_mass)                # [B]
-    inv_m_ball = jnp.where(squeezed, 1.0 / params.ball_coupled_mass, 1.0 / params.ball_mass)
+    m_ball = jnp.where(touches >= 2, params.ball_coupled_mass, params.ball_mass)            # [B]
+    inv_m_ball = 1.0 / m_ball
     inv_m = jnp.concatenate([jnp.full((num_a, batch), 1.0 / params.agent_mass), inv_m_ball[None]], 0)  # [N, B]
     # Effective masses: constants for agent pairs, one value per game for the ball's rows (no [P, B] division).
     inv_ma, r2i = 1.0 / params.agent_mass, params.agent_radius ** 2 / params.agent_inertia
-    is_ball_row = jnp.asarray(pj == num_a)[:, None]                                        # [P, 1] static
+    is_ball_row = jnp.asarray(ball_row)[:, None]                                           # [P, 1]
     inv_kn = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball))[None], 1.0 / (2.0 * inv_ma))      # [P, B]
     inv_kt = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball + r2i))[None], 1.0 / (2.0 * inv_ma + 2.0 * r2i))
     agent_kt = 1.0 / (inv_ma + r2i)
