@@ -150,9 +150,15 @@ def test_kick_follows_the_model_and_starts_play():
 
 
 def test_kick_out_of_reach_is_not_counted_and_move_is_refused_in_play():
-    with running_server(team_size=1, kick_off_wait=2) as st:
-        c = _setup(st, "(move -20 0)")
-        c.recv_until(lambda m: "kick_off_l" in m)
+    # The move goes out right after the init, and the kick-off is looked for in every message since then: the
+    # server's stopped cycles before the kick-off run on their own clock, so on a loaded machine the kick-off
+    # can come while the client is still reading the init's replies.
+    with running_server(team_size=1, kick_off_wait=5) as st:
+        c = Client(st.port)
+        c.init("Mover", 18, True)
+        c.send("(move -20 0)")
+        if not any("kick_off_l" in m for m in c.inbox):
+            c.recv_until(lambda m: "kick_off_l" in m)
         c.think("(kick 100 0)")
         c.think("(move -10 0)")
         sb = pairs(sx(last(c.think(), "(sense_body")))

@@ -1,7 +1,7 @@
 """Planar rigid-body physics of the soccer game, one substep at a time.
 
 Layout: structure of arrays with the batch as the **last** axis (``[A, B]`` per agent component, ``[B]`` for the
-ball, pairwise terms ``[N, N, B]``), so that XLA vectorises along the batch on CPU.
+ball, contact terms ``[P, B]`` / ``[A, B]`` / ``[3, A, B]``), so that XLA vectorises along the batch on CPU.
 
 One substep (``dt``):
 
@@ -10,7 +10,7 @@ One substep (``dt``):
    velocity imposed instead. Agents whose kickable area holds the ball push it with
    ``kick_gain * (v_kick - v_ball)`` (summed over kickers). Velocities are integrated (explicit Euler).
 2. Rolling resistance: the ball's velocity decays at rate ``ball_damping`` (exact exponential).
-3. Contacts: disc-disc (agents and ball), disc-wall and disc-post, solved as rigid contacts on the velocity level
+3. Contacts: agent-agent, agent-ball, disc-wall and disc-post, solved as rigid contacts on the velocity level
    by projected Jacobi iterations with accumulated impulses: non-penetration (speculative for approaching
    bodies, a Baumgarte bias for residual penetration beyond ``contact_slop``), restitution and Coulomb friction
    (with the agents' spin). Positions are never teleported.
@@ -134,125 +134,156 @@ def _pair_tables(n_bodies: int):
     return i, j, inc
 
 
+def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
+    """A disc's three possible static contacts ``[3, ...]``: its nearest end wall, side wall and goal post, with
+    the normal from the obstacle into the disc. Returns ``(nx, ny, sep, vn0)``."""
+    sx = jnp.where(px >= 0, 1.0, -1.0)
+    sy = jnp.where(py >= 0, 1.0, -1.0)
+    pdx = px - sx * geo.hl
+    pdy = py - sy * geo.ghw
+    pd2 = pdx * pdx + pdy * pdy + 1e-12
+    inv_pdist = jax.lax.rsqrt(pd2)
+    zeros = jnp.zeros_like(px)
+    nx = jnp.stack([-sx, zeros, pdx * inv_pdist])
+    ny = jnp.stack([zeros, -sy, pdy * inv_pdist])
+    sep = jnp.stack([geo.hl + params.wall_margin - sx * px - radius, geo.hw + params.wall_margin - sy * py - radius,
+                     pd2 * inv_pdist - radius - params.post_radius])
+    return nx, ny, sep, vx[None] * nx + vy[None] * ny
+
+
 def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvParams,
                     iterations: int) -> Bodies:
     """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities.
 
-    Disc-disc contacts are enumerated once per unordered pair (``[P, B]``); every disc also meets its nearest
-    side wall, its nearest end wall and its nearest goal post (``[3, N, B]``): the others cannot be touched."""
+    Contacts come in four blocks, each with its own layout: agent-agent pairs (once per unordered pair,
+    ``[P, B]``, gathered by static indices and scattered back by an incidence product), agent-ball pairs (row k
+    = agent k and the ball, ``[A, B]``: no gather, the ball's share is a sum over the rows), and the static
+    contacts of the agents (``[3, A, B]``) and of the ball (``[3, B]``): every disc meets only its nearest side
+    wall, its nearest end wall and its nearest goal post. Normals of pairs point from the first body to the
+    second (agent -> ball), of static contacts from the obstacle into the disc."""
     num_a, batch = b.x.shape
-    n_bodies = num_a + 1
-    # Stack agents and ball: [N, B].
-    px = jnp.concatenate([b.x, b.bx[None]], 0)
-    py = jnp.concatenate([b.y, b.by[None]], 0)
-    vx = jnp.concatenate([b.vx, b.bvx[None]], 0)
-    vy = jnp.concatenate([b.vy, b.bvy[None]], 0)
-    w = jnp.concatenate([b.w, jnp.zeros((1, batch), b.w.dtype)], 0)
-    act = jnp.concatenate([active, jnp.ones((1, batch), bool)], 0)
-    is_ball = np.arange(n_bodies) == num_a                                             # [N] static
-    radius = jnp.where(jnp.asarray(is_ball), params.ball_radius, params.agent_radius)[:, None]  # [N, 1]
-    # Inverse inertias are constants per body type (inactive bodies have no contacts at all); so are the inverse
-    # masses, but for the ball's while it is squeezed (below).
-    inv_i = jnp.where(jnp.asarray(is_ball), 0.0, 1.0 / params.agent_inertia)[:, None]     # ball: no spin
     dt = params.dt
+    ra, rb = params.agent_radius, params.ball_radius
+    inv_ma = 1.0 / params.agent_mass
+    inv_ia = 1.0 / params.agent_inertia
+    r2i = ra * ra * inv_ia
+    x, y, vx, vy, w = b.x, b.y, b.vx, b.vy, b.w
 
-    # ---- disc-disc contacts [P, B]; n points from i to j ---------------------------------------------
-    pi, pj, inc_np = _pair_tables(n_bodies)
+    # ---- agent-agent pairs [P, B]; n from i to j ------------------------------------------------------
+    pi, pj, inc_np = _pair_tables(num_a)
     inc = jnp.asarray(inc_np)
     inc_abs = jnp.asarray(np.abs(inc_np))
-    dx = px[pj] - px[pi]
-    dy = py[pj] - py[pi]
+    dx = x[pj] - x[pi]
+    dy = y[pj] - y[pi]
     d2 = dx * dx + dy * dy + 1e-12
     inv_dist = jax.lax.rsqrt(d2)
-    dist = d2 * inv_dist
     nx, ny = dx * inv_dist, dy * inv_dist
-    ri, rj = radius[pi], radius[pj]
-    sep = dist - (ri + rj)
-    pair = act[pi] & act[pj] & (sep < SPECULATIVE_MARGIN)
-    ball_pair = jnp.asarray(is_ball[pi] | is_ball[pj])[:, None]
-    rest = jnp.where(ball_pair, params.restitution_agent_ball, params.restitution_agent_agent)
-    mu = jnp.where(ball_pair, params.friction_ball, params.friction_agent_agent)
+    sep = d2 * inv_dist - 2.0 * ra
+    pair = active[pi] & active[pj] & (sep < SPECULATIVE_MARGIN)
     vn0 = (vx[pj] - vx[pi]) * nx + (vy[pj] - vy[pi]) * ny
-    target = _normal_target(sep, vn0, rest, params)
+    target = _normal_target(sep, vn0, params.restitution_agent_agent, params)
 
-    # ---- static contacts [3, N, B]: nearest end wall, side wall, goal post; n from obstacle into body ----
-    sx = jnp.where(px >= 0, 1.0, -1.0)
-    sy = jnp.where(py >= 0, 1.0, -1.0)
-    wall_x = (geo.hl + params.wall_margin)[None]
-    wall_y = (geo.hw + params.wall_margin)[None]
-    pdx = px - sx * geo.hl[None]
-    pdy = py - sy * geo.ghw[None]
-    pd2 = pdx * pdx + pdy * pdy + 1e-12
-    inv_pdist = jax.lax.rsqrt(pd2)
-    pdist = pd2 * inv_pdist
-    zeros = jnp.zeros_like(px)
-    s_nx = jnp.stack([-sx, zeros, pdx * inv_pdist])
-    s_ny = jnp.stack([zeros, -sy, pdy * inv_pdist])
-    s_sep = jnp.stack([wall_x - sx * px - radius, wall_y - sy * py - radius, pdist - radius - params.post_radius])
-    s_act = act[None] & (s_sep < SPECULATIVE_MARGIN)
-    s_mu = jnp.where(jnp.asarray(is_ball), params.friction_ball, params.friction_static)[None, :, None]
-    s_vn0 = vx[None] * s_nx + vy[None] * s_ny
+    # ---- agent-ball pairs [A, B]; n from the agent to the ball ------------------------------------------
+    bdx = b.bx[None] - x
+    bdy = b.by[None] - y
+    bd2 = bdx * bdx + bdy * bdy + 1e-12
+    b_inv_dist = jax.lax.rsqrt(bd2)
+    bnx, bny = bdx * b_inv_dist, bdy * b_inv_dist
+    bsep = bd2 * b_inv_dist - (ra + rb)
+    bpair = active & (bsep < SPECULATIVE_MARGIN)
+    bvn0 = (b.bvx[None] - vx) * bnx + (b.bvy[None] - vy) * bny
+    btarget = _normal_target(bsep, bvn0, params.restitution_agent_ball, params)
+
+    # ---- static contacts: agents [3, A, B], ball [3, B] -----------------------------------------------
+    s_nx, s_ny, s_sep, s_vn0 = _static_contacts(x, y, vx, vy, ra, geo, params)
+    s_act = active[None] & (s_sep < SPECULATIVE_MARGIN)
     s_target = _normal_target(s_sep, s_vn0, params.restitution_static, params)
+    o_nx, o_ny, o_sep, o_vn0 = _static_contacts(b.bx, b.by, b.bvx, b.bvy, rb, geo, params)
+    o_act = o_sep < SPECULATIVE_MARGIN
+    o_target = _normal_target(o_sep, o_vn0, params.restitution_static, params)
 
     # ---- the squeezed ball: a rigid spacer -----------------------------------------------------------
     # A Jacobi sweep passes momentum through a body at most at that body's mass, so heavy agents pushing on
     # the light ball from two sides (or against a wall) would overrun it. While two or more of the ball's
     # contacts are touching or close within this substep, the solver gives it ``ball_coupled_mass``.
-    ball_row = pj == num_a                                                                # [P] static
     closing = lambda gap, vn: gap + dt * jnp.minimum(vn, 0.0) < params.contact_slop
-    touches = (jnp.sum((pair & closing(sep, vn0))[ball_row], axis=0)
-               + jnp.sum((s_act & closing(s_sep, s_vn0))[:, num_a], axis=0))               # [B]
-    m_ball = jnp.where(touches >= 2, params.ball_coupled_mass, params.ball_mass)            # [B]
-    inv_m_ball = 1.0 / m_ball
-    inv_m = jnp.concatenate([jnp.full((num_a, batch), 1.0 / params.agent_mass), inv_m_ball[None]], 0)  # [N, B]
-    # Effective masses: constants for agent pairs, one value per game for the ball's rows (no [P, B] division).
-    inv_ma, r2i = 1.0 / params.agent_mass, params.agent_radius ** 2 / params.agent_inertia
-    is_ball_row = jnp.asarray(ball_row)[:, None]                                           # [P, 1]
-    inv_kn = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball))[None], 1.0 / (2.0 * inv_ma))      # [P, B]
-    inv_kt = jnp.where(is_ball_row, (1.0 / (inv_ma + inv_m_ball + r2i))[None], 1.0 / (2.0 * inv_ma + 2.0 * r2i))
-    agent_kt = 1.0 / (inv_ma + r2i)
-    s_inv_kn = jnp.concatenate([jnp.full((num_a, batch), params.agent_mass), m_ball[None]], 0)[None]   # [1, N, B]
-    s_inv_kt = jnp.concatenate([jnp.full((num_a, batch), agent_kt), m_ball[None]], 0)[None]
+    touches = (jnp.sum(bpair & closing(bsep, bvn0), axis=0)
+               + jnp.sum(o_act & closing(o_sep, o_vn0), axis=0))                                # [B]
+    m_ball = jnp.where(touches >= 2, params.ball_coupled_mass, params.ball_mass)                 # [B]
+    inv_mb = 1.0 / m_ball
+    # Effective masses (inverse of the contact's inverse mass): constants but for the ball's contacts.
+    kn, kt = 1.0 / (2.0 * inv_ma), 1.0 / (2.0 * inv_ma + 2.0 * r2i)
+    b_kn, b_kt = (1.0 / (inv_ma + inv_mb))[None], (1.0 / (inv_ma + inv_mb + r2i))[None]       # [1, B]
+    s_kn, s_kt = params.agent_mass, 1.0 / (inv_ma + r2i)
+    o_k = m_ball[None]                                                                         # ball: no spin
+    mu_aa, mu_b, mu_s = params.friction_agent_agent, params.friction_ball, params.friction_static
 
     def body(_, carry):
-        vx, vy, w, lam, mu_acc, s_lam, s_mu_acc = carry
-        # disc-disc
+        vx, vy, w, bvx, bvy, lam, mu_acc, blam, bmu, s_lam, s_mu, o_lam, o_mu = carry
+        # agent-agent; tangent t = (-ny, nx); relative tangential velocity at the contact point (agents spin)
         rvx = vx[pj] - vx[pi]
         rvy = vy[pj] - vy[pi]
         vn = rvx * nx + rvy * ny
-        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) * inv_kn, 0.0), 0.0)
+        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) * kn, 0.0), 0.0)
         d_lam = lam_new - lam
-        # tangent t = (-ny, nx); relative tangential velocity at the contact point (agents spin)
-        vt = -rvx * ny + rvy * nx - w[pi] * ri - w[pj] * rj
-        lim = mu * lam_new
-        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt * inv_kt, -lim, lim), 0.0)
+        vt = -rvx * ny + rvy * nx - (w[pi] + w[pj]) * ra
+        lim = mu_aa * lam_new
+        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt * kt, -lim, lim), 0.0)
         d_mu = mu_new - mu_acc
         # impulse on j (and minus it on i): d_lam * n + d_mu * t; both bodies spin by -r * d_mu
         dvx = inc @ (d_lam * nx - d_mu * ny)
         dvy = inc @ (d_lam * ny + d_mu * nx)
-        dw = -(inc_abs @ d_mu) * radius
-        # static
+        dw = -(inc_abs @ d_mu) * ra
+        # agent-ball: the impulse acts on the ball, minus it on the agent
+        brvx = bvx[None] - vx
+        brvy = bvy[None] - vy
+        bvn = brvx * bnx + brvy * bny
+        blam_new = jnp.where(bpair, jnp.maximum(blam + (btarget - bvn) * b_kn, 0.0), 0.0)
+        b_dlam = blam_new - blam
+        bvt = -brvx * bny + brvy * bnx - w * ra
+        b_lim = mu_b * blam_new
+        bmu_new = jnp.where(bpair, jnp.clip(bmu - bvt * b_kt, -b_lim, b_lim), 0.0)
+        b_dmu = bmu_new - bmu
+        fx = b_dlam * bnx - b_dmu * bny
+        fy = b_dlam * bny + b_dmu * bnx
+        dvx = dvx - fx
+        dvy = dvy - fy
+        dw = dw - b_dmu * ra
+        dbx = jnp.sum(fx, axis=0)
+        dby = jnp.sum(fy, axis=0)
+        # agents' static contacts
         s_vn = vx[None] * s_nx + vy[None] * s_ny
-        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) * s_inv_kn, 0.0), 0.0)
+        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) * s_kn, 0.0), 0.0)
         s_dlam = s_lam_new - s_lam
-        s_vt = -vx[None] * s_ny + vy[None] * s_nx - w[None] * radius[None]
-        s_lim = s_mu * s_lam_new
-        s_mu_new = jnp.where(s_act, jnp.clip(s_mu_acc - s_vt * s_inv_kt, -s_lim, s_lim), 0.0)
-        s_dmu = s_mu_new - s_mu_acc
+        s_vt = -vx[None] * s_ny + vy[None] * s_nx - w[None] * ra
+        s_lim = mu_s * s_lam_new
+        s_mu_new = jnp.where(s_act, jnp.clip(s_mu - s_vt * s_kt, -s_lim, s_lim), 0.0)
+        s_dmu = s_mu_new - s_mu
         dvx = dvx + jnp.sum(s_dlam * s_nx - s_dmu * s_ny, axis=0)
         dvy = dvy + jnp.sum(s_dlam * s_ny + s_dmu * s_nx, axis=0)
-        dw = dw - jnp.sum(s_dmu, axis=0) * radius
-        vx = vx + inv_m * dvx
-        vy = vy + inv_m * dvy
-        w = w + inv_i * dw
-        return vx, vy, w, lam_new, mu_new, s_lam_new, s_mu_new
+        dw = dw - jnp.sum(s_dmu, axis=0) * ra
+        # the ball's static contacts
+        o_vn = bvx[None] * o_nx + bvy[None] * o_ny
+        o_lam_new = jnp.where(o_act, jnp.maximum(o_lam + (o_target - o_vn) * o_k, 0.0), 0.0)
+        o_dlam = o_lam_new - o_lam
+        o_vt = -bvx[None] * o_ny + bvy[None] * o_nx
+        o_lim = mu_b * o_lam_new
+        o_mu_new = jnp.where(o_act, jnp.clip(o_mu - o_vt * o_k, -o_lim, o_lim), 0.0)
+        o_dmu = o_mu_new - o_mu
+        dbx = dbx + jnp.sum(o_dlam * o_nx - o_dmu * o_ny, axis=0)
+        dby = dby + jnp.sum(o_dlam * o_ny + o_dmu * o_nx, axis=0)
+        vx = vx + inv_ma * dvx
+        vy = vy + inv_ma * dvy
+        w = w + inv_ia * dw
+        bvx = bvx + inv_mb * dbx
+        bvy = bvy + inv_mb * dby
+        return vx, vy, w, bvx, bvy, lam_new, mu_new, blam_new, bmu_new, s_lam_new, s_mu_new, o_lam_new, o_mu_new
 
-    zero_pair = jnp.zeros_like(dx)
-    zero_static = jnp.zeros_like(s_sep)
-    vx, vy, w, *_ = jax.lax.fori_loop(0, iterations, body,
-                                      (vx, vy, w, zero_pair, zero_pair, zero_static, zero_static),
-                                      unroll=True)
-    return b._replace(vx=vx[:num_a], vy=vy[:num_a], w=w[:num_a], bvx=vx[num_a], bvy=vy[num_a])
+    z_pair, z_ball, z_s, z_o = (jnp.zeros_like(v) for v in (dx, bdx, s_sep, o_sep))
+    vx, vy, w, bvx, bvy, *_ = jax.lax.fori_loop(
+        0, iterations, body, (vx, vy, w, b.bvx, b.bvy, z_pair, z_pair, z_ball, z_ball, z_s, z_s, z_o, z_o),
+        unroll=True)
+    return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
 
 
 def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParams) -> jax.Array:
