@@ -121,10 +121,14 @@ def test_stamina_of_a_dash():
 
 def test_kick_follows_the_model_and_starts_play():
     """Kick-off: the kicker stands next to the ball; the ball's velocity is the kick model's acceleration."""
-    with running_server(team_size=1, fullstate=True, kick_off_wait=2) as st:
-        c = _setup(st, "(move -3.2 0.5)")
+    # As in the test below: the move goes out right after the init, before the server's stopped cycles can
+    # reach the kick-off on a loaded machine.
+    with running_server(team_size=1, fullstate=True, kick_off_wait=5) as st:
+        c = Client(st.port)
+        c.init("Mover", 18, True)
+        c.send("(move -3.2 0.5)")
         fs = None
-        for _ in range(6):
+        for _ in range(12):
             msgs = c.think()
             if any("kick_off_l" in m for m in msgs):
                 fs = last(msgs, "(fullstate")
