@@ -28,11 +28,16 @@ def _fs_ball(fs: str) -> list[float]:
     return [float(v) for v in re.search(r"\(\(b\) ([-\d.e ]+)\)", fs).group(1).split()]
 
 
-def _setup(st, moves="(move -20 0)", version=18, goalie=True):
+def _setup(st, moves="(move -20 0)", version=18, goalie=True, drain=True):
+    """A goalie client placed by ``moves``, sent right after the init: the server's stopped cycles before the
+    kick-off run on their own clock, so on a loaded machine a short kick-off wait can end while the client is
+    still reading the init's replies. ``drain=False`` leaves those replies unread (a test that waits for the
+    kick-off looks for it in ``c.inbox`` and in later messages)."""
     c = Client(st.port)
     c.init("Mover", version, goalie)
-    c.drain(0.2)
     c.send(moves)
+    if drain:
+        c.drain(0.2)
     return c
 
 
@@ -121,12 +126,8 @@ def test_stamina_of_a_dash():
 
 def test_kick_follows_the_model_and_starts_play():
     """Kick-off: the kicker stands next to the ball; the ball's velocity is the kick model's acceleration."""
-    # As in the test below: the move goes out right after the init, before the server's stopped cycles can
-    # reach the kick-off on a loaded machine.
     with running_server(team_size=1, fullstate=True, kick_off_wait=5) as st:
-        c = Client(st.port)
-        c.init("Mover", 18, True)
-        c.send("(move -3.2 0.5)")
+        c = _setup(st, "(move -3.2 0.5)", drain=False)
         fs = None
         for _ in range(12):
             msgs = c.think()
@@ -154,13 +155,8 @@ def test_kick_follows_the_model_and_starts_play():
 
 
 def test_kick_out_of_reach_is_not_counted_and_move_is_refused_in_play():
-    # The move goes out right after the init, and the kick-off is looked for in every message since then: the
-    # server's stopped cycles before the kick-off run on their own clock, so on a loaded machine the kick-off
-    # can come while the client is still reading the init's replies.
     with running_server(team_size=1, kick_off_wait=5) as st:
-        c = Client(st.port)
-        c.init("Mover", 18, True)
-        c.send("(move -20 0)")
+        c = _setup(st, "(move -20 0)", drain=False)
         if not any("kick_off_l" in m for m in c.inbox):
             c.recv_until(lambda m: "kick_off_l" in m)
         c.think("(kick 100 0)")
