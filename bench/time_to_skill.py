@@ -123,6 +123,10 @@ def main() -> None:
                          "the evaluation always plays 3v3)")
     ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
                     help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
+    ap.add_argument("--initial-field-level", type=int, default=TrainConfig().initial_field_level,
+                    help="field level of every game's first reset (TrainConfig.initial_field_level; default: drawn)")
+    ap.add_argument("--initial-ball-level", type=int, default=TrainConfig().initial_ball_level,
+                    help="ball-spawn level of every game's first reset (TrainConfig.initial_ball_level)")
     stages = TrainConfig().stages
     ap.add_argument("--trigger-win-rate", type=float, default=stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
@@ -130,6 +134,9 @@ def main() -> None:
                     default=(stages.team_size_min[0], stages.team_size_max[0]) if stages.num_stages else None,
                     help="team-size range of the one stage after the trigger (StageConfig.team_size_min/max)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
+    ap.add_argument("--static-first", action="store_true",
+                    help="an extra first stage in which every red team stands still (static share 1); the "
+                         "trigger then moves the run to --static-share against the bot, then to the 3v3 stage")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
@@ -148,8 +155,18 @@ def main() -> None:
             stages, trigger_win_rate=args.trigger_win_rate, team_size_min=(args.stage_team_sizes[0],),
             team_size_max=(args.stage_team_sizes[1],),
             dense_scale=(stages.dense_scale[0] if stages.num_stages else 1.0,))
+    static_share = args.static_share
+    if args.static_first:
+        static_share = 1.0
+        stage_config = dataclasses.replace(
+            stage_config, trigger_win_rate=args.trigger_win_rate,
+            team_size_min=(args.team_sizes[0], *stage_config.team_size_min),
+            team_size_max=(args.team_sizes[1], *stage_config.team_size_max),
+            dense_scale=(1.0, *stage_config.dense_scale),
+            static_share=(args.static_share,) * (stage_config.num_stages + 1))
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
-                         static_share=args.static_share, devices=args.devices,
+                         static_share=static_share, devices=args.devices,
+                         initial_field_level=args.initial_field_level, initial_ball_level=args.initial_ball_level,
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],

@@ -18,7 +18,7 @@ from marladona.env.params import EnvParams
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import curriculum, ppo
-from marladona.train.adversary import get_adversary
+from marladona.train.adversary import StaticShare, get_adversary
 from marladona.train.config import PPOConfig, StageConfig, TrainConfig
 from marladona.train.runner import Trainer, load_run_config, read_metrics, train
 
@@ -127,6 +127,31 @@ def test_a_checkpoint_taken_after_the_trigger_resumes_in_the_new_stage(tmp_path)
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_stage_static_share_picks_the_stage_value():
+    config = StageConfig(team_size_min=(1, 3), team_size_max=(3, 3), dense_scale=(1.0, 1.0),
+                         static_share=(0.25, 0.0))
+    assert [float(curriculum.stage_static_share(1.0, jnp.int32(k), config)) for k in range(3)] == [1.0, 0.25, 0.0]
+    assert curriculum.stage_static_share(0.25, jnp.int32(1), StageConfig()) == 0.25  # no shares: unchanged
+
+
+def test_a_stage_changes_the_share_of_standing_red_teams():
+    """Stage 0 plays every game against a standing red team (share 1), stage 1 against the bot (share 0):
+    red keeps its spawn pose through stage 0's rollout and runs in stage 1's."""
+    stages = dataclasses.replace(STAGES, team_size_min=(1,), team_size_max=(1,), dense_scale=(1.0,),
+                                 static_share=(0.0,))
+    params = PARAMS.replace(episode_length_s=30.0)
+    env = marladona.SoccerEnv(EnvConfig(max_team_size=1))
+    net = ActorCritic()
+    epoch = ppo.make_train_epoch(env, net, StaticShare(get_adversary("bot"), 1.0), PPO, None, 1, stages)
+    state = ppo.init_train_state(jax.random.PRNGKey(2), env, params, net, PPO, 8, stages)
+    red = np.asarray(state.env_state.pose[:, 1])
+    after0, _ = epoch(state, params)
+    np.testing.assert_allclose(np.asarray(after0.env_state.pose[:, 1]), red, atol=1e-6)
+    after1, _ = epoch(state.replace(stage=state.stage.replace(stage=jnp.int32(1))), params)
+    moved = np.linalg.norm(np.asarray(after1.env_state.pose[:, 1, :2]) - red[:, :2], axis=-1)
+    assert moved.min() > 0.05, moved  # the bot runs for the ball in every game
+
+
 def test_lost_games_keep_the_run_at_its_stage():
     state, history = _epochs(blue_scores=False)
     m1, _ = history[0]
@@ -147,6 +172,10 @@ def test_stage_config_errors_name_the_field():
         StageConfig(trigger_win_rate=0.0)
     with pytest.raises(ValueError, match=r"StageConfig.dense_scale\[0\]=-1"):
         StageConfig(dense_scale=(-1.0,))
+    with pytest.raises(ValueError, match=r"StageConfig.static_share=\(0.5, 0.5\) has 2 entries"):
+        StageConfig(static_share=(0.5, 0.5))
+    with pytest.raises(ValueError, match=r"StageConfig.static_share\[0\]=1.5 is outside the allowed range"):
+        StageConfig(static_share=(1.5,))
     with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=3 is outside the allowed range \[1, 2\]"):
         TrainConfig(env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_max=2))
 

@@ -141,6 +141,22 @@ def test_config_json_round_trip_and_validation():
         TrainConfig(static_share=1.5)
 
 
+def test_initial_levels_start_every_game_there_and_are_validated():
+    from marladona.train.runner import Trainer
+
+    drawn = Trainer(TINY).init_state().env_state
+    assert len(set(np.asarray(drawn.field_level).tolist())) > 1  # drawn per game by default
+    state = Trainer(dataclasses.replace(TINY, initial_field_level=0, initial_ball_level=10)).init_state()
+    np.testing.assert_array_equal(np.asarray(state.env_state.field_level), 0)
+    np.testing.assert_array_equal(np.asarray(state.env_state.ball_level), 10)
+    # Only the levels change: the games' other draws (team sizes, poses) are those of the default start.
+    np.testing.assert_array_equal(np.asarray(state.env_state.team_size), np.asarray(drawn.team_size))
+    with pytest.raises(ValueError, match=r"TrainConfig.initial_field_level=4 is outside the allowed range \[0"):
+        dataclasses.replace(TINY, initial_field_level=4)
+    with pytest.raises(ValueError, match="TrainConfig.initial_ball_level=-1"):
+        dataclasses.replace(TINY, initial_ball_level=-1)
+
+
 def test_static_share_stills_the_first_games_only():
     env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
     params = env.default_params

@@ -65,10 +65,13 @@ class StaticShare:
     """
 
     adversary: Adversary
-    share: float
+    share: float | jax.Array
+    """A Python float, or a traced scalar (the share of the current stage, :mod:`marladona.train.curriculum`)."""
 
     def __call__(self, key_adversary: jax.Array, obs: Any, env_params: Any) -> jax.Array:
         actions = self.adversary(key_adversary, obs, env_params)
         games = actions.shape[0]
-        static = jnp.arange(games) < math.ceil(self.share * games)
+        count = (math.ceil(self.share * games) if isinstance(self.share, (int, float))
+                 else jnp.ceil(self.share * games))
+        static = jnp.arange(games) < count
         return jnp.where(static[:, None, None], 0.0, actions)

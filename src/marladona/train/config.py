@@ -107,11 +107,15 @@ class StageConfig:
     dense_scale: tuple[float, ...] = (1.0,)
     """EnvParams.dense_scale of stages 1, 2, ... (0 removes the dense reward terms, as the paper does at a
     75 % win rate)."""
+    static_share: tuple[float, ...] = ()
+    """TrainConfig.static_share of stages 1, 2, ... (the share of the games whose red team stands still);
+    empty: every stage keeps TrainConfig.static_share. With a static share of 1 in stage 0, the trainee
+    learns to score before it meets the adversary."""
 
     @classmethod
     def off(cls) -> StageConfig:
         """No stages: the run plays its EnvParams throughout."""
-        return cls(team_size_min=(), team_size_max=(), dense_scale=())
+        return cls(team_size_min=(), team_size_max=(), dense_scale=(), static_share=())
 
     @property
     def num_stages(self) -> int:
@@ -132,6 +136,12 @@ class StageConfig:
             check_int(f"StageConfig.team_size_min[{k}]", lo, 1, 10_000)
             check_int(f"StageConfig.team_size_max[{k}]", hi, lo, 10_000)
             check_range(f"StageConfig.dense_scale[{k}]", dense, 0.0, None)
+        if self.static_share and len(self.static_share) != self.num_stages:
+            raise ValueError(f"StageConfig.static_share={self.static_share!r} has {len(self.static_share)} "
+                             f"entries; StageConfig.team_size_min={self.team_size_min!r} has {self.num_stages} "
+                             "(one per stage, or none to keep TrainConfig.static_share)")
+        for k, share in enumerate(self.static_share):
+            check_range(f"StageConfig.static_share[{k}]", share, 0.0, 1.0)
 
     def validate(self, env: EnvConfig) -> None:
         """Check the stages' team sizes against the static shapes."""
@@ -167,6 +177,14 @@ class TrainConfig:
     """Share of the games (the first ones of the batch) whose red team stands still instead of playing
     ``adversary``: easy games in which the trainee meets the scoring reward early (0 turns it off; the public
     code's red team, the untrained initial policy, is close to static)."""
+    initial_field_level: int | None = None
+    """Field level of every game's first reset (None: drawn uniformly in ``[env_params.field_level_min,
+    field_level_max]``). With the field curriculum a draw keeps a game's level, so the games against a standing
+    red team (which end in a win or a draw) stay where they start until blue scores; 0 starts them all on the
+    smallest field and widest goal (legged_gym's ``max_init_terrain_level``)."""
+    initial_ball_level: int | None = None
+    """Ball-spawn level of every game's first reset (None: drawn uniformly in ``[env_params.ball_level_min,
+    ball_level_max]``)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many iterations (and always after the last one)."""
     keep_checkpoints: int = 5
@@ -194,6 +212,12 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.num_envs={self.num_envs} is not a multiple of TrainConfig.devices="
                              f"{self.devices}; every device must get as many games")
         check_range("TrainConfig.static_share", self.static_share, 0.0, 1.0)
+        if self.initial_field_level is not None:
+            check_int("TrainConfig.initial_field_level", self.initial_field_level, self.env_params.field_level_min,
+                      self.env_params.field_level_max)
+        if self.initial_ball_level is not None:
+            check_int("TrainConfig.initial_ball_level", self.initial_ball_level, self.env_params.ball_level_min,
+                      self.env_params.ball_level_max)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
         from marladona.train.adversary import ADVERSARIES

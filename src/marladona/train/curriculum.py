@@ -3,7 +3,8 @@
 Stage 0 plays the run's ``EnvParams`` as configured. Every time the win rate of the training games over the
 last ``StageConfig.window`` iterations reaches ``StageConfig.trigger_win_rate`` (and the current stage has run
 at least ``StageConfig.min_iterations`` iterations), the run moves to the next stage, whose team-size range and
-dense-reward multiplier replace those of ``EnvParams``. This is the paper's "adapt the maximum number of players
+dense-reward multiplier replace those of ``EnvParams`` (and, if given, its share of games against a standing red
+team replaces ``TrainConfig.static_share``). This is the paper's "adapt the maximum number of players
 according to the policy performance" and its removal of the dense rewards at a win rate, as one mechanism; the
 public code's trigger never fires (its logged scores are always zero), so the tests here drive it with real
 game outcomes.
@@ -59,6 +60,14 @@ def stage_params(env_params: Any, stage: jax.Array, config: StageConfig) -> Any:
         team_size_min=pick(env_params.team_size_min, config.team_size_min, jnp.int32),
         team_size_max=pick(env_params.team_size_max, config.team_size_max, jnp.int32),
         dense_scale=pick(env_params.dense_scale, config.dense_scale, jnp.float32))
+
+
+def stage_static_share(base: float, stage: jax.Array, config: StageConfig) -> float | jax.Array:
+    """The share of static-red games in ``stage``: ``base`` (TrainConfig.static_share) in stage 0, then
+    ``config.static_share`` (``base`` throughout when that is empty)."""
+    if not config.static_share:
+        return base
+    return jnp.asarray((base, *config.static_share), jnp.float32)[jnp.clip(stage, 0, config.num_stages)]
 
 
 def window_win_rate(state: StageState) -> jax.Array:

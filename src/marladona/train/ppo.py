@@ -19,6 +19,7 @@ samples.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from collections.abc import Callable
 from typing import Any
@@ -31,6 +32,7 @@ from flax import struct
 from marladona.policy.distribution import Beta
 from marladona.policy.gee import ActorCritic
 from marladona.train import curriculum
+from marladona.train.adversary import StaticShare
 from marladona.train.config import PPOConfig, StageConfig
 
 Params = Any
@@ -428,12 +430,15 @@ def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | Non
 # ---------------------------------------------------------------------------------------------------------
 # The training epoch
 def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: ActorCritic, config: PPOConfig,
-                     num_envs: int, stages: StageConfig | None = None) -> TrainState:
+                     num_envs: int, stages: StageConfig | None = None, *, field_level: int | None = None,
+                     ball_level: int | None = None) -> TrainState:
     """Fresh parameters, optimizer state and ``num_envs`` games (stage 0 of ``stages``), all drawn from
-    ``key_run``."""
+    ``key_run``; ``field_level`` / ``ball_level`` (None: drawn per game) start every game at that level."""
     stages = StageConfig.off() if stages is None else stages
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
-    env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params)
+    level = lambda value: None if value is None else jnp.full((num_envs,), value, jnp.int32)
+    env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params, field_level=level(field_level),
+                               ball_level=level(ball_level))
     params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
     return TrainState(params=params, opt_state=make_optimizer(config).init(params),
                       learning_rate=jnp.asarray(config.learning_rate, jnp.float32), env_state=env_state, obs=obs,
@@ -456,6 +461,9 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
     The ``curriculum/`` metrics are those of the stage the iteration played."""
     stages = StageConfig.off() if stages is None else stages
     env_params = curriculum.stage_params(env_params, state.stage.stage, stages)
+    if stages.static_share and isinstance(adversary, StaticShare):
+        adversary = dataclasses.replace(
+            adversary, share=curriculum.stage_static_share(adversary.share, state.stage.stage, stages))
     optimizer = make_optimizer(config)
     key, key_rollout, key_update = jax.random.split(state.key, 3)
     if axis_name is not None:
@@ -491,6 +499,8 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
                                                  & (env_state.ball_level == env_params.ball_level_max))
                                                 .astype(jnp.float32))
     metrics["curriculum/stage"] = state.stage.stage.astype(jnp.float32)
+    share = adversary.share if isinstance(adversary, StaticShare) else 0.0
+    metrics["curriculum/static_share"] = jnp.asarray(share, jnp.float32)
     stage = curriculum.advance(state.stage, metrics["wins"], metrics["games"], stages)
     metrics["curriculum/stage_win_rate"] = curriculum.window_win_rate(stage)
     new_state = TrainState(params=params, opt_state=opt_state, learning_rate=learning_rate, env_state=env_state,

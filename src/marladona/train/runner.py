@@ -121,7 +121,7 @@ class Trainer:
         self.env_params = config.env_params
         self.network = ActorCritic(config.network)
         self.adversary = get_adversary(config.adversary)
-        if config.static_share > 0:
+        if config.static_share > 0 or any(share > 0 for share in config.stages.static_share):
             self.adversary = StaticShare(self.adversary, config.static_share)
         self.devices = resolve_devices(config).devices
         self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
@@ -130,7 +130,9 @@ class Trainer:
     def init_state(self) -> ppo.TrainState:
         """The run's initial state, drawn from ``config.seed``."""
         return ppo.init_train_state(jax.random.PRNGKey(self.config.seed), self.env, self.env_params,
-                                    self.network, self.config.ppo, self.config.num_envs, self.config.stages)
+                                    self.network, self.config.ppo, self.config.num_envs, self.config.stages,
+                                    field_level=self.config.initial_field_level,
+                                    ball_level=self.config.initial_ball_level)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""
@@ -183,7 +185,9 @@ class _Progress:
         n = w + d + lo
         rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
         pct = lambda x: 100 * x / max(n, 1)
-        games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}  "
+        share = s.get("curriculum/static_share", 0.0)
+        mixed = f" ({100 * share:.0f} % static)" if share and self.adversary != "static" else ""
+        games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}{mixed}  "
                  f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}  "
                  f"stage {s['curriculum/stage']:.0f}")
         if self.enabled:
@@ -237,8 +241,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
 
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
     control_dt = trainer.env.control_dt(trainer.env_params)
-    opponent = config.adversary + (f" ({100 * config.static_share:.0f} % static)" if config.static_share else "")
-    progress = _Progress(config.progress, start, config.iterations, opponent)
+    progress = _Progress(config.progress, start, config.iterations, config.adversary)
     try:
         with open(run_dir / "metrics.jsonl", "a") as log:
             for iteration in range(start + 1, config.iterations + 1):
