@@ -113,8 +113,9 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=2.0, help="training wall-time budget (evaluations excluded)")
     ap.add_argument("--num-envs", type=int, default=TrainConfig().num_envs)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--static-share", type=float, default=TrainConfig().static_share,
-                    help="share of the training games whose red team stands still (TrainConfig.static_share)")
+    ap.add_argument("--static-share", type=float, default=None,
+                    help="share of the training games whose red team stands still, in every stage (default: "
+                         "TrainConfig.static_share in stage 0, StageConfig.static_share after it)")
     ap.add_argument("--num-epochs", type=int, default=TrainConfig().ppo.num_epochs,
                     help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
     ap.add_argument("--team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
@@ -123,20 +124,15 @@ def main() -> None:
                          "the evaluation always plays 3v3)")
     ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
                     help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
-    ap.add_argument("--initial-field-level", type=int, default=TrainConfig().initial_field_level,
-                    help="field level of every game's first reset (TrainConfig.initial_field_level; default: drawn)")
-    ap.add_argument("--initial-ball-level", type=int, default=TrainConfig().initial_ball_level,
-                    help="ball-spawn level of every game's first reset (TrainConfig.initial_ball_level)")
-    stages = TrainConfig().stages
-    ap.add_argument("--trigger-win-rate", type=float, default=stages.trigger_win_rate,
+    ap.add_argument("--initial-levels", choices=("default", "drawn"), default="default",
+                    help="first field and ball-spawn levels of the games: TrainConfig.initial_field_level / "
+                         "initial_ball_level, or drawn per game from the params' ranges")
+    ap.add_argument("--trigger-win-rate", type=float, default=TrainConfig().stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
-    ap.add_argument("--stage-team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
-                    default=(stages.team_size_min[0], stages.team_size_max[0]) if stages.num_stages else None,
-                    help="team-size range of the one stage after the trigger (StageConfig.team_size_min/max)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
-    ap.add_argument("--static-first", action="store_true",
-                    help="an extra first stage in which every red team stands still (static share 1); the "
-                         "trigger then moves the run to --static-share against the bot, then to the 3v3 stage")
+    ap.add_argument("--previous-recipe", action="store_true",
+                    help="the recipe of runs 3-10 in docs/performance.md: a quarter of the games static from the "
+                         "start, one stage (3v3 at the trigger), levels drawn per game")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
@@ -149,24 +145,22 @@ def main() -> None:
     if args.export_only:
         print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
         return
-    stage_config = StageConfig.off()
-    if not args.no_stages and args.stage_team_sizes is not None:
-        stage_config = dataclasses.replace(
-            stages, trigger_win_rate=args.trigger_win_rate, team_size_min=(args.stage_team_sizes[0],),
-            team_size_max=(args.stage_team_sizes[1],),
-            dense_scale=(stages.dense_scale[0] if stages.num_stages else 1.0,))
-    static_share = args.static_share
-    if args.static_first:
-        static_share = 1.0
-        stage_config = dataclasses.replace(
-            stage_config, trigger_win_rate=args.trigger_win_rate,
-            team_size_min=(args.team_sizes[0], *stage_config.team_size_min),
-            team_size_max=(args.team_sizes[1], *stage_config.team_size_max),
-            dense_scale=(1.0, *stage_config.dense_scale),
-            static_share=(args.static_share,) * (stage_config.num_stages + 1))
+    stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate)
+    static_share, initial = TrainConfig().static_share, args.initial_levels
+    if args.previous_recipe:
+        stage_config = dataclasses.replace(stage_config, team_size_min=(3,), team_size_max=(3,),
+                                           dense_scale=(1.0,), static_share=())
+        static_share, initial = 0.25, "drawn"
+    if args.no_stages:
+        stage_config = StageConfig.off()
+    if args.static_share is not None:
+        static_share = args.static_share
+        stage_config = dataclasses.replace(stage_config, static_share=(args.static_share,) * stage_config.num_stages)
+    levels = ((TrainConfig().initial_field_level, TrainConfig().initial_ball_level) if initial == "default"
+              else (None, None))
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
                          static_share=static_share, devices=args.devices,
-                         initial_field_level=args.initial_field_level, initial_ball_level=args.initial_ball_level,
+                         initial_field_level=levels[0], initial_ball_level=levels[1],
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],

@@ -90,7 +90,7 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
     TINY = TrainConfig(
         num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3, devices=2,
         env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_min=1, team_size_max=2),
-        stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,)),
+        stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,), static_share=(0.25,)),
         ppo=PPOConfig(num_steps=8, num_epochs=2, num_minibatches=2, gradient_chunk=32))
     mesh = par.device_mesh()
     close = lambda a, b, tol: all(np.allclose(np.asarray(x), np.asarray(y), rtol=tol, atol=tol)

@@ -65,7 +65,7 @@ def test_stage_params_replace_team_sizes_and_dense_scale():
 # ---------------------------------------------------------------------------------------------------------
 # End to end through the jitted training epoch
 STAGES = StageConfig(trigger_win_rate=0.3, window=1, min_iterations=1, team_size_min=(2,), team_size_max=(2,),
-                     dense_scale=(0.0,))
+                     dense_scale=(0.0,), static_share=())
 PARAMS = TrainConfig().env_params.replace(team_size_min=1, team_size_max=1, field_level_min=0, field_level_max=0,
                                           episode_length_s=0.4)  # 5 control steps: every game restarts often
 PPO = PPOConfig(num_steps=8, num_epochs=1, num_minibatches=1, gradient_chunk=64)
@@ -131,7 +131,7 @@ def test_stage_static_share_picks_the_stage_value():
     config = StageConfig(team_size_min=(1, 3), team_size_max=(3, 3), dense_scale=(1.0, 1.0),
                          static_share=(0.25, 0.0))
     assert [float(curriculum.stage_static_share(1.0, jnp.int32(k), config)) for k in range(3)] == [1.0, 0.25, 0.0]
-    assert curriculum.stage_static_share(0.25, jnp.int32(1), StageConfig()) == 0.25  # no shares: unchanged
+    assert curriculum.stage_static_share(0.25, jnp.int32(1), StageConfig.off()) == 0.25  # no shares: unchanged
 
 
 def test_a_stage_changes_the_share_of_standing_red_teams():
@@ -165,17 +165,17 @@ def test_lost_games_keep_the_run_at_its_stage():
 # ---------------------------------------------------------------------------------------------------------
 def test_stage_config_errors_name_the_field():
     with pytest.raises(ValueError, match=r"StageConfig.team_size_max=\(3, 3\) has 2 entries"):
-        StageConfig(team_size_min=(3,), team_size_max=(3, 3), dense_scale=(1.0,))
+        StageConfig(team_size_min=(3,), team_size_max=(3, 3), dense_scale=(1.0,), static_share=())
     with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=2 is outside the allowed range \[3"):
-        StageConfig(team_size_min=(3,), team_size_max=(2,), dense_scale=(1.0,))
+        StageConfig(team_size_min=(3,), team_size_max=(2,), dense_scale=(1.0,), static_share=())
     with pytest.raises(ValueError, match=r"StageConfig.trigger_win_rate=0"):
         StageConfig(trigger_win_rate=0.0)
     with pytest.raises(ValueError, match=r"StageConfig.dense_scale\[0\]=-1"):
-        StageConfig(dense_scale=(-1.0,))
-    with pytest.raises(ValueError, match=r"StageConfig.static_share=\(0.5, 0.5\) has 2 entries"):
-        StageConfig(static_share=(0.5, 0.5))
+        StageConfig(dense_scale=(-1.0, 1.0))
+    with pytest.raises(ValueError, match=r"StageConfig.static_share=\(0.5,\) has 1 entries"):
+        StageConfig(static_share=(0.5,))
     with pytest.raises(ValueError, match=r"StageConfig.static_share\[0\]=1.5 is outside the allowed range"):
-        StageConfig(static_share=(1.5,))
+        StageConfig(static_share=(1.5, 0.25))
     with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=3 is outside the allowed range \[1, 2\]"):
         TrainConfig(env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_max=2))
 

@@ -25,7 +25,7 @@ from marladona.train.runner import read_metrics, train
 TINY = TrainConfig(
     num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3,
     env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_min=1, team_size_max=2),
-    stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,)),
+    stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,), static_share=(0.25,)),
     ppo=PPOConfig(num_steps=8, num_epochs=2, num_minibatches=2, gradient_chunk=32))
 
 
@@ -144,7 +144,7 @@ def test_config_json_round_trip_and_validation():
 def test_initial_levels_start_every_game_there_and_are_validated():
     from marladona.train.runner import Trainer
 
-    drawn = Trainer(TINY).init_state().env_state
+    drawn = Trainer(dataclasses.replace(TINY, initial_field_level=None, initial_ball_level=None)).init_state().env_state
     assert len(set(np.asarray(drawn.field_level).tolist())) > 1  # drawn per game by default
     state = Trainer(dataclasses.replace(TINY, initial_field_level=0, initial_ball_level=10)).init_state()
     np.testing.assert_array_equal(np.asarray(state.env_state.field_level), 0)
@@ -277,8 +277,28 @@ def test_configs_saved_before_the_squeezed_ball_mass_keep_the_light_ball():
     old = config_from_saved(data)
     assert old.env_params.ball_coupled_mass == old.env_params.ball_mass
     assert config_from_saved(config_to_dict(TrainConfig())).env_params.ball_coupled_mass == 27.4
+
+
+def test_configs_saved_before_the_stage_static_share_keep_their_recipe():
+    """A config saved before ``StageConfig.static_share`` and the initial levels existed (one 3v3 stage, a
+    quarter of the games static) loads as that recipe: the same static share in every stage, levels drawn.
+    The shipped checkpoint was trained with this release's defaults (recipe and physics)."""
+    from marladona.train.config import config_from_saved, config_to_dict
+
+    data = config_to_dict(dataclasses.replace(
+        TrainConfig(), static_share=0.25,
+        stages=StageConfig(team_size_min=(3,), team_size_max=(3,), dense_scale=(1.0,), static_share=())))
+    for key in ("initial_field_level", "initial_ball_level"):
+        del data[key]
+    del data["stages"]["static_share"]
+    old = config_from_saved(data)
+    assert old.stages.static_share == () and old.stages.team_size_min == (3,)
+    assert (old.static_share, old.initial_field_level, old.initial_ball_level) == (0.25, None, None)
+    assert config_from_saved(config_to_dict(TrainConfig())) == TrainConfig()
     from pathlib import Path
 
     _, shipped = marladona.load_checkpoint(Path(__file__).resolve().parents[1] / "pretrained" / "3v3")
-    assert shipped.env_params.ball_coupled_mass == shipped.env_params.ball_mass
-    assert shipped.env.contact_iterations == 2
+    default = TrainConfig()
+    assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
+        default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
+    assert shipped.env == default.env and shipped.env_params == default.env_params

@@ -100,17 +100,19 @@ class StageConfig:
     """Iterations whose finished training games the trigger's win rate covers (only the current stage's)."""
     min_iterations: int = 50
     """Fewest iterations a stage runs before the trigger may fire again (the public code's gap: 100)."""
-    team_size_min: tuple[int, ...] = (3,)
-    """EnvParams.team_size_min of stages 1, 2, ...: the default plays 3v3 only from the first trigger on."""
-    team_size_max: tuple[int, ...] = (3,)
+    team_size_min: tuple[int, ...] = (1, 3)
+    """EnvParams.team_size_min of stages 1, 2, ...: the default keeps 1-3 players per team in stage 1 (the
+    first games against the bot) and plays 3v3 only from the second trigger on."""
+    team_size_max: tuple[int, ...] = (3, 3)
     """EnvParams.team_size_max of stages 1, 2, ..."""
-    dense_scale: tuple[float, ...] = (1.0,)
+    dense_scale: tuple[float, ...] = (1.0, 1.0)
     """EnvParams.dense_scale of stages 1, 2, ... (0 removes the dense reward terms, as the paper does at a
     75 % win rate)."""
-    static_share: tuple[float, ...] = ()
+    static_share: tuple[float, ...] = (0.25, 0.25)
     """TrainConfig.static_share of stages 1, 2, ... (the share of the games whose red team stands still);
-    empty: every stage keeps TrainConfig.static_share. With a static share of 1 in stage 0, the trainee
-    learns to score before it meets the adversary."""
+    empty: every stage keeps TrainConfig.static_share. Default: stage 0 plays standing red teams only
+    (TrainConfig.static_share 1), so the trainee learns to score before it meets the bot; from stage 1 on a
+    quarter of the games stay static (docs/performance.md, run 11)."""
 
     @classmethod
     def off(cls) -> StageConfig:
@@ -173,18 +175,21 @@ class TrainConfig:
     on the machine's core count."""
     adversary: str = "bot"
     """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
-    static_share: float = 0.25
+    static_share: float = 1.0
     """Share of the games (the first ones of the batch) whose red team stands still instead of playing
-    ``adversary``: easy games in which the trainee meets the scoring reward early (0 turns it off; the public
-    code's red team, the untrained initial policy, is close to static)."""
-    initial_field_level: int | None = None
+    ``adversary``, in stage 0 (``stages.static_share`` sets it for the later stages): easy games in which the
+    trainee meets the scoring reward early (0 turns it off; the public code's red team, the untrained initial
+    policy, is close to static). Default 1: the run starts against standing red teams only."""
+    initial_field_level: int | None = 0
     """Field level of every game's first reset (None: drawn uniformly in ``[env_params.field_level_min,
     field_level_max]``). With the field curriculum a draw keeps a game's level, so the games against a standing
     red team (which end in a win or a draw) stay where they start until blue scores; 0 starts them all on the
-    smallest field and widest goal (legged_gym's ``max_init_terrain_level``)."""
-    initial_ball_level: int | None = None
+    smallest field and widest goal (legged_gym's ``max_init_terrain_level``). A level outside the params'
+    range is clipped into it."""
+    initial_ball_level: int | None = 10
     """Ball-spawn level of every game's first reset (None: drawn uniformly in ``[env_params.ball_level_min,
-    ball_level_max]``)."""
+    ball_level_max]``). Default 10, the centre: against a standing red team the ball is nearest its goal there
+    (the low levels, deep in blue's half, help blue win the ball from an active red team)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many iterations (and always after the last one)."""
     keep_checkpoints: int = 5
@@ -213,11 +218,11 @@ class TrainConfig:
                              f"{self.devices}; every device must get as many games")
         check_range("TrainConfig.static_share", self.static_share, 0.0, 1.0)
         if self.initial_field_level is not None:
-            check_int("TrainConfig.initial_field_level", self.initial_field_level, self.env_params.field_level_min,
-                      self.env_params.field_level_max)
+            check_int("TrainConfig.initial_field_level", self.initial_field_level, 0,
+                      self.env_params.num_levels - 1)
         if self.initial_ball_level is not None:
-            check_int("TrainConfig.initial_ball_level", self.initial_ball_level, self.env_params.ball_level_min,
-                      self.env_params.ball_level_max)
+            check_int("TrainConfig.initial_ball_level", self.initial_ball_level, 0,
+                      len(self.env_params.ball_spawn) - 1)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
         from marladona.train.adversary import ADVERSARIES
@@ -283,10 +288,15 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
 
 def config_from_saved(data: dict[str, Any]) -> TrainConfig:
     """A :class:`TrainConfig` from a saved ``config.json`` or checkpoint: fields added since are given the value
-    that reproduces what such a run did (one device, no stages, the ball's own mass in the contact solver)."""
+    that reproduces what such a run did (one device, no stages, the ball's own mass in the contact solver, the
+    same static share in every stage, initial levels drawn)."""
     data = dict(data)
     data.setdefault("devices", 1)
     data.setdefault("stages", config_to_dict(StageConfig.off()))
+    if isinstance(data["stages"], dict):
+        data["stages"] = {"static_share": [], **data["stages"]}
+    data.setdefault("initial_field_level", None)
+    data.setdefault("initial_ball_level", None)
     if isinstance(data.get("env_params"), dict):
         env_params = data["env_params"] = dict(data["env_params"])
         env_params.setdefault("ball_coupled_mass", env_params.get("ball_mass", EnvParams().ball_mass))

@@ -433,12 +433,17 @@ def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: Act
                      num_envs: int, stages: StageConfig | None = None, *, field_level: int | None = None,
                      ball_level: int | None = None) -> TrainState:
     """Fresh parameters, optimizer state and ``num_envs`` games (stage 0 of ``stages``), all drawn from
-    ``key_run``; ``field_level`` / ``ball_level`` (None: drawn per game) start every game at that level."""
+    ``key_run``; ``field_level`` / ``ball_level`` (None: drawn per game) start every game at that level (clipped
+    into the params' range)."""
     stages = StageConfig.off() if stages is None else stages
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
-    level = lambda value: None if value is None else jnp.full((num_envs,), value, jnp.int32)
-    env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params, field_level=level(field_level),
-                               ball_level=level(ball_level))
+    def level(value, lo, hi):
+        return None if value is None else jnp.full((num_envs,), jnp.clip(value, lo, hi), jnp.int32)
+
+    env_state, obs = env.reset(
+        jax.random.split(key_reset, num_envs), env_params,
+        field_level=level(field_level, env_params.field_level_min, env_params.field_level_max),
+        ball_level=level(ball_level, env_params.ball_level_min, env_params.ball_level_max))
     params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
     return TrainState(params=params, opt_state=make_optimizer(config).init(params),
                       learning_rate=jnp.asarray(config.learning_rate, jnp.float32), env_state=env_state, obs=obs,
