@@ -51,15 +51,15 @@ def stage_params(env_params: Any, stage: jax.Array, config: StageConfig) -> Any:
     """``env_params`` with the team-size range and ``dense_scale`` of ``stage`` (stage 0: unchanged)."""
     if config.num_stages == 0:
         return env_params
-
-    def pick(base: Any, values: tuple, dtype: Any) -> jax.Array:
-        table = jnp.asarray((base, *values), dtype)
-        return table[jnp.clip(stage, 0, config.num_stages)]
-
     return env_params.replace(
-        team_size_min=pick(env_params.team_size_min, config.team_size_min, jnp.int32),
-        team_size_max=pick(env_params.team_size_max, config.team_size_max, jnp.int32),
-        dense_scale=pick(env_params.dense_scale, config.dense_scale, jnp.float32))
+        team_size_min=_pick(env_params.team_size_min, config.team_size_min, stage, config, jnp.int32),
+        team_size_max=_pick(env_params.team_size_max, config.team_size_max, stage, config, jnp.int32),
+        dense_scale=_pick(env_params.dense_scale, config.dense_scale, stage, config, jnp.float32))
+
+
+def _pick(base: Any, values: tuple, stage: jax.Array, config: StageConfig, dtype: Any) -> jax.Array:
+    """``base`` in stage 0, ``values[k - 1]`` in stage k (looked up by the traced stage index)."""
+    return jnp.asarray((base, *values), dtype)[jnp.clip(stage, 0, config.num_stages)]
 
 
 def stage_static_share(base: float, stage: jax.Array, config: StageConfig) -> float | jax.Array:
@@ -67,7 +67,7 @@ def stage_static_share(base: float, stage: jax.Array, config: StageConfig) -> fl
     ``config.static_share`` (``base`` throughout when that is empty)."""
     if not config.static_share:
         return base
-    return jnp.asarray((base, *config.static_share), jnp.float32)[jnp.clip(stage, 0, config.num_stages)]
+    return _pick(base, config.static_share, stage, config, jnp.float32)
 
 
 def window_win_rate(state: StageState) -> jax.Array:

@@ -437,6 +437,7 @@ def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: Act
     into the params' range)."""
     stages = StageConfig.off() if stages is None else stages
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
+
     def level(value, lo, hi):
         return None if value is None else jnp.full((num_envs,), jnp.clip(value, lo, hi), jnp.int32)
 
