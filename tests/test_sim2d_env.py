@@ -63,6 +63,7 @@ def test_dash_and_kick_in_our_physics(env_server):
     k0 = _fs(fs, "l", 2)
     assert r0[:2] == pytest.approx([-30, -25], abs=1e-3) and _ball(fs)[:2] == pytest.approx([0, 0], abs=1e-3)
     # one cycle: the runner dashes, the kicker kicks
+    kick_at = len(kicker.inbox)
     keeper.think()
     runner.think("(dash 100)")
     kicker.think("(kick 100 0)")
@@ -77,13 +78,16 @@ def test_dash_and_kick_in_our_physics(env_server):
     b = _ball(fs)
     assert b[2] == pytest.approx(eff * BALL_DECAY, rel=0.02)  # our rolling resistance over a cycle
     assert b[0] == pytest.approx(eff * (1 - BALL_DECAY) / 0.0385, rel=0.05)
-    assert sum(1 for m in msgs[2] if m.endswith(" referee play_on)")) == 1
     # our bot moves its agents (blue) in play_on
     blue0 = [_fs(fs, "r", u)[:2] for u in (1, 2, 3)]
     for _ in range(5):
         fs = last([c.think() for c in clients][1], "(fullstate")
     blue1 = [_fs(fs, "r", u)[:2] for u in (1, 2, 3)]
     assert max(math.dist(a, b) for a, b in zip(blue0, blue1, strict=True)) > 0.5
+    # the kick started play, announced once. Counted over every message since the kick rather than in one
+    # cycle's: after a synch timeout on a loaded machine a client's (done) can count for the next cycle, and that
+    # client then reads each cycle's messages one (think) late.
+    assert sum(1 for m in kicker.inbox[kick_at:] if m.endswith(" referee play_on)")) == 1
     sb = pairs(sx(last(kicker.inbox, "(sense_body")))
     assert sb["kick"] == "1"
     for c in clients:
