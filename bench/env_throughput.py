@@ -21,11 +21,15 @@ Each VMAS measurement runs in a fresh subprocess (``--vmas-in-process`` to disab
 thread count of ``--torch-threads`` (default 1 and the core count), and the fastest counts: on a shared machine
 torch's two threads can stall each other (at batch 4096 one step took ~1 s with 2 threads against ~40 ms
 with 1).
+At batch 4096 the two are measured in ``--rounds`` paired rounds (default 3: ours, then VMAS, then ours
+again, ...): the host's speed drifts by up to 1.5x within minutes, so a ratio is only taken between
+measurements made side by side, and the JSON line reports the median of the rounds' ratios (with each round's
+in ``round_ratios``) and the median rates.
 The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_steps_per_s": ...,
-"ratio_vs_vmas": ..., "ours_devices": ..., "ours_one_device_env_steps_per_s": ..., "ratio_one_device_vs_vmas": ...}``
-(ratio = ours / VMAS).
+"ratio_vs_vmas": ..., "ours_devices": ..., "ours_one_device_env_steps_per_s": ..., "ratio_one_device_vs_vmas": ...,
+"contact_iterations": ..., "rounds": ..., "round_ratios": [...]}`` (ratio = ours / VMAS).
 
-    python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--no-vmas]
+    python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--rounds 3] [--no-vmas]
 """
 
 from __future__ import annotations
@@ -39,6 +43,7 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -53,11 +58,12 @@ MIN_CALLS = 5
 shared machine's stalls (one call taking many times longer) do not move."""
 
 
-def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1,
-               contact_iterations: int | None = None) -> float:
-    """Env steps per second of SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU
-    devices (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver
-    iterations per substep (default: ``EnvConfig``'s)."""
+def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 1,
+                contact_iterations: int | None = None) -> Callable[[float], float]:
+    """Compile and warm up SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU devices
+    (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver iterations per
+    substep (default: ``EnvConfig``'s). Returns ``measure(seconds)``: env steps per second over about that much
+    wall time (median call), continuing the same games; call it as often as needed."""
     config = marladona.EnvConfig(max_team_size=TEAM)
     if contact_iterations is not None:
         config = dataclasses.replace(config, contact_iterations=contact_iterations)
@@ -88,13 +94,26 @@ def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, 
     for _ in range(warmup_calls):
         state, key, r = run(state, key, actions)
     jax.block_until_ready(r)
-    times = []
-    while sum(times) < seconds or len(times) < MIN_CALLS:
-        t0 = time.perf_counter()
-        state, key, r = run(state, key, actions)
-        jax.block_until_ready(r)
-        times.append(time.perf_counter() - t0)
-    return scan_length * batch / statistics.median(times)
+    carry = [state, key]
+
+    def measure(seconds: float) -> float:
+        state, key = carry
+        times = []
+        while sum(times) < seconds or len(times) < MIN_CALLS:
+            t0 = time.perf_counter()
+            state, key, r = run(state, key, actions)
+            jax.block_until_ready(r)
+            times.append(time.perf_counter() - t0)
+        carry[:] = [state, key]
+        return scan_length * batch / statistics.median(times)
+
+    return measure
+
+
+def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1,
+               contact_iterations: int | None = None) -> float:
+    """Env steps per second of SoccerEnv (3v3) at this batch size: :func:`ours_runner` measured once."""
+    return ours_runner(batch, scan_length, warmup_calls, devices, contact_iterations)(seconds)
 
 
 def bench_vmas(batch: int, seconds: float, warmup_steps: int, red_ai: bool, match_rate: bool) -> float | None:
@@ -173,10 +192,16 @@ def main() -> None:
     ap.add_argument("--devices", type=int, default=None,
                     help="XLA CPU devices for ours (default: one per core); batches that are not a multiple of it "
                          "run on one device. Ours is measured on one device and, when this is > 1, on all of them")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help=f"paired rounds at batch {JSON_BATCH} (ours, then VMAS, in turn; the other batches run one): "
+                         "the JSON line's figures are the rounds' medians, its ratio the median of the rounds' "
+                         "ratios, so that a change of the host's speed between the two measurements does not move it")
     ap.add_argument("--contact-iterations", type=int, default=None,
                     help="contact-solver iterations per substep for ours (default: EnvConfig's, "
                          f"{marladona.EnvConfig().contact_iterations})")
     args = ap.parse_args()
+    if args.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got {args.rounds}")
     if args.vmas_worker is not None:
         try:
             import torch
@@ -194,20 +219,27 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}, "
           f"ours with {contact_iterations} contact iteration(s) per substep")
-    ours, theirs = {}, {}
-    vmas_missing = False
+    ours, theirs, one, ratios = {}, {}, {}, {}
+    vmas_missing = args.no_vmas
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
-    one = {}
     for batch in args.batches:
-        one[batch] = ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup,
-                                              contact_iterations=contact_iterations)
-        print(f"{'ours':<6} {batch:>6} {one[batch]:>14,.0f} {one[batch] * 2 * TEAM:>15,.0f}   (1 device)", flush=True)
-        if devices > 1 and batch % devices == 0:
-            ours[batch] = bench_ours(batch, args.seconds, args.scan_length, args.warmup, devices,
-                                     contact_iterations)
-            print(f"{'ours':<6} {batch:>6} {ours[batch]:>14,.0f} {ours[batch] * 2 * TEAM:>15,.0f}   "
-                  f"({devices} devices: {ours[batch] / one[batch]:.2f}x one device)", flush=True)
-        if not args.no_vmas and not vmas_missing:
+        run_one = ours_runner(batch, args.scan_length, args.warmup, contact_iterations=contact_iterations)
+        run_all = (ours_runner(batch, args.scan_length, args.warmup, devices, contact_iterations)
+                   if devices > 1 and batch % devices == 0 else None)
+        rounds = args.rounds if batch == JSON_BATCH else 1
+        one_r, ours_r, vmas_r = [], [], []
+        for rnd in range(rounds):
+            tag = f"; round {rnd + 1}/{rounds}" if rounds > 1 else ""
+            one_r.append(run_one(args.seconds))
+            print(f"{'ours':<6} {batch:>6} {one_r[-1]:>14,.0f} {one_r[-1] * 2 * TEAM:>15,.0f}   (1 device{tag})",
+                  flush=True)
+            ours_r.append(one_r[-1])
+            if run_all is not None:
+                ours_r[-1] = run_all(args.seconds)
+                print(f"{'ours':<6} {batch:>6} {ours_r[-1]:>14,.0f} {ours_r[-1] * 2 * TEAM:>15,.0f}   "
+                      f"({devices} devices: {ours_r[-1] / one_r[-1]:.2f}x one device{tag})", flush=True)
+            if vmas_missing:
+                continue
             if args.vmas_in_process:
                 tries = {None: bench_vmas(batch, args.seconds, args.vmas_warmup, args.vmas_red_ai,
                                           args.vmas_match_rate)}
@@ -216,22 +248,31 @@ def main() -> None:
             if any(v is None for v in tries.values()):
                 vmas_missing = True
                 print("VMAS is not installed (pip install torch vmas); measuring ours only.")
-            else:
-                threads, v = max(tries.items(), key=lambda kv: kv[1])
-                theirs[batch] = v
-                note = "" if threads is None else (
-                    f", {threads} torch thread(s); " + ", ".join(f"{t}: {r:,.0f}" for t, r in tries.items()))
-                print(f"{'vmas':<6} {batch:>6} {v:>14,.0f} {v * 2 * TEAM:>15,.0f}   "
-                      f"(ours / vmas = {ours[batch] / v:.1f}{note})", flush=True)
+                continue
+            threads, v = max(tries.items(), key=lambda kv: kv[1])
+            vmas_r.append(v)
+            note = "" if threads is None else (
+                f", {threads} torch thread(s); " + ", ".join(f"{t}: {r:,.0f}" for t, r in tries.items()))
+            print(f"{'vmas':<6} {batch:>6} {v:>14,.0f} {v * 2 * TEAM:>15,.0f}   "
+                  f"(ours / vmas = {ours_r[-1] / v:.1f}{note}{tag})", flush=True)
+        one[batch], ours[batch] = statistics.median(one_r), statistics.median(ours_r)
+        if vmas_r and len(vmas_r) == len(ours_r):
+            theirs[batch] = statistics.median(vmas_r)
+            ratios[batch] = [o / v for o, v in zip(ours_r, vmas_r, strict=True)]
+            if rounds > 1:
+                print(f"{'':<6} {batch:>6} paired ratios " + ", ".join(f"{r:.2f}" for r in ratios[batch])
+                      + f"; median {statistics.median(ratios[batch]):.2f}", flush=True)
     b = JSON_BATCH if JSON_BATCH in ours else args.batches[-1]
     v = theirs.get(b)
     print(json.dumps({"batch": b, "ours_env_steps_per_s": round(ours[b], 1),
                       "vmas_env_steps_per_s": None if v is None else round(v, 1),
-                      "ratio_vs_vmas": None if v is None else round(ours[b] / v, 2),
+                      "ratio_vs_vmas": None if v is None else round(statistics.median(ratios[b]), 2),
                       "ours_devices": devices if b % devices == 0 else 1,
                       "ours_one_device_env_steps_per_s": round(one[b], 1),
                       "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2),
-                      "contact_iterations": contact_iterations}))
+                      "contact_iterations": contact_iterations,
+                      "rounds": len(ratios.get(b, [])) or (args.rounds if b == JSON_BATCH else 1),
+                      "round_ratios": [round(r, 2) for r in ratios.get(b, [])]}))
 
 
 if __name__ == "__main__":

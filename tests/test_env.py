@@ -521,6 +521,48 @@ def test_head_on_collision_conserves_momentum_and_does_not_overlap(env3):
     np.testing.assert_allclose(v[0, 0], -v[3, 0], atol=1e-5)
 
 
+def test_post_and_end_wall_share_a_contact_row_without_losing_a_contact(env3):
+    """Every disc position near a goal end: the two static rows hold exactly the contacts (within the solver's
+    reach) of the three obstacles, end wall, side wall and nearest post, each with its own gap and normal."""
+    from marladona.env import physics
+
+    params = env3.default_params
+    hl, hw, ghw = params.field_lengths[-1] / 2, params.field_width / 2, params.goal_widths[-1] / 2
+    geo = physics.Geometry(hl=jnp.full((1,), hl), hw=jnp.full((1,), hw), ghw=jnp.full((1,), ghw))
+    reach = physics.SPECULATIVE_MARGIN
+    g = np.linspace(-0.3, 0.6, 181) + 1.3e-3   # off the post centre, where its normal is undefined
+    for radius in (params.agent_radius, params.ball_radius):
+        for y0 in (ghw, -ghw, hw):   # around a post, the other post, and the corner of end and side walls
+            px, py = np.meshgrid(hl + g, y0 + g * np.sign(y0))
+            px, py = (jnp.asarray(v.reshape(1, -1), jnp.float32) for v in (px, py))
+            geo_b = physics.Geometry(*(jnp.broadcast_to(v, px.shape) for v in geo))
+            nx, ny, sep, _ = physics._static_contacts(px, py, jnp.zeros_like(px), jnp.zeros_like(px), radius, geo_b,
+                                                      params)
+            assert sep.shape[0] == 2
+            d_post = np.hypot(np.asarray(px) - hl, np.asarray(py) - np.sign(np.asarray(py)) * ghw)
+            want = {
+                "end": (hl + params.wall_margin - np.asarray(px) - radius, -1.0, 0.0),
+                "side": (hw + params.wall_margin - np.abs(np.asarray(py)) - radius, 0.0, -np.sign(np.asarray(py))),
+                "post": (d_post - radius - params.post_radius, (np.asarray(px) - hl) / d_post,
+                         (np.asarray(py) - np.sign(np.asarray(py)) * ghw) / d_post),
+            }
+            in_reach = {k: v[0] < reach for k, v in want.items()}
+            assert not np.any(in_reach["end"] & in_reach["post"])     # the claim the shared row rests on
+            assert in_reach["end"].any() and in_reach["side" if y0 == hw else "post"].any()   # the scan reaches them
+            got_sep, got_nx, got_ny = np.asarray(sep), np.asarray(nx), np.asarray(ny)
+            for k, row in (("end", 0), ("post", 0), ("side", 1)):
+                m = in_reach[k]
+                np.testing.assert_allclose(got_sep[row][m], want[k][0][m], atol=1e-5)
+                np.testing.assert_allclose(got_nx[row][m], np.broadcast_to(want[k][1], m.shape)[m], atol=1e-5)
+                np.testing.assert_allclose(got_ny[row][m], np.broadcast_to(want[k][2], m.shape)[m], atol=1e-5)
+            # nothing else in reach: a row in reach is one of the obstacles in reach
+            assert np.array_equal(got_sep[0] < reach, in_reach["end"] | in_reach["post"])
+            assert np.array_equal(got_sep[1] < reach, in_reach["side"])
+    # a wall too close to the posts for the shared row is refused, naming the bound
+    with pytest.raises(ValueError, match=r"EnvParams.wall_margin=0.3 is outside the allowed range \[0.349, 10.0\]"):
+        params.replace(wall_margin=0.3).validate(env3.config)
+
+
 # --------------------------------------------------------------------------------------------------------
 # Frames and determinism
 # --------------------------------------------------------------------------------------------------------

@@ -69,7 +69,8 @@ class EnvParams:
     field_width: float = 3.6
     """Field width W (side line to side line, m)."""
     wall_margin: float = 0.42
-    """Distance of the surrounding walls outside the lines (m)."""
+    """Distance of the surrounding walls outside the lines (m); at least ``physics.min_wall_margin`` (0.349 m with
+    the default radii), so that no disc reaches a goal post and the end wall at once."""
     post_radius: float = 0.049
     """Goal post radius (m); posts stand at (+-L/2, +-goal_width/2)."""
     field_level_min: int = 0
@@ -235,7 +236,10 @@ class EnvParams:
             check_range(f"EnvParams.field_lengths[{i}]", fl, 0.5, 100.0)
             check_range(f"EnvParams.goal_widths[{i}]", gw, 2 * self.ball_radius, self.field_width)
         check_range("EnvParams.field_width", self.field_width, 0.5, 100.0)
-        check_range("EnvParams.wall_margin", self.wall_margin, 2 * self.agent_radius + 0.01, 10.0)
+        from marladona.env.physics import min_wall_margin  # physics imports this module
+
+        # The end wall must stand far enough behind the posts that no disc reaches both (min_wall_margin).
+        check_range("EnvParams.wall_margin", self.wall_margin, round(min_wall_margin(self), 6), 10.0)
         check_int("EnvParams.field_level_min", self.field_level_min, 0, self.num_levels - 1)
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)

@@ -1,7 +1,7 @@
 """Planar rigid-body physics of the soccer game, one substep at a time.
 
 Layout: structure of arrays with the batch as the **last** axis (``[A, B]`` per agent component, ``[B]`` for the
-ball, contact terms ``[P, B]`` / ``[A, B]`` / ``[3, A, B]``), so that XLA vectorises along the batch on CPU.
+ball, contact terms ``[P, B]`` / ``[A, B]`` / ``[2, A, B]``), so that XLA vectorises along the batch on CPU.
 
 One substep (``dt``):
 
@@ -134,20 +134,35 @@ def _pair_tables(n_bodies: int):
     return i, j, inc
 
 
+def min_wall_margin(params: EnvParams) -> float:
+    """The smallest ``wall_margin`` for which no disc can be within the solver's reach
+    (:data:`SPECULATIVE_MARGIN`) of a goal post and of the end wall behind it at once: ``2 * agent_radius +
+    post_radius + 2 * SPECULATIVE_MARGIN`` (0.349 m by default; the walls stand 0.42 m outside the lines).
+    :func:`_static_contacts` relies on it to give the post and the end wall one contact row."""
+    return 2.0 * max(params.agent_radius, params.ball_radius) + params.post_radius + 2.0 * SPECULATIVE_MARGIN
+
+
 def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
-    """A disc's three possible static contacts ``[3, ...]``: its nearest end wall, side wall and goal post, with
-    the normal from the obstacle into the disc. Returns ``(nx, ny, sep, vn0)``."""
+    """A disc's two possible static contacts ``[2, ...]``, with the normal from the obstacle into the disc: its
+    nearest goal post or the end wall behind it, whichever is nearer, and its nearest side wall. Returns ``(nx,
+    ny, sep, vn0)``.
+
+    The post and the end wall share a row because a disc can never be in reach of both: the end wall stands
+    ``wall_margin`` behind the goal line, more than a disc's diameter plus a post and twice the speculative
+    margin (:func:`min_wall_margin`, checked by ``EnvParams.validate``). That leaves 2 rows instead of 3 per disc
+    for every substep's set-up and solver iterations (5 % of a step)."""
     sx = jnp.where(px >= 0, 1.0, -1.0)
     sy = jnp.where(py >= 0, 1.0, -1.0)
     pdx = px - sx * geo.hl
     pdy = py - sy * geo.ghw
     pd2 = pdx * pdx + pdy * pdy + 1e-12
     inv_pdist = jax.lax.rsqrt(pd2)
-    zeros = jnp.zeros_like(px)
-    nx = jnp.stack([-sx, zeros, pdx * inv_pdist])
-    ny = jnp.stack([zeros, -sy, pdy * inv_pdist])
-    sep = jnp.stack([geo.hl + params.wall_margin - sx * px - radius, geo.hw + params.wall_margin - sy * py - radius,
-                     pd2 * inv_pdist - radius - params.post_radius])
+    sep_end = geo.hl + params.wall_margin - sx * px - radius
+    sep_post = pd2 * inv_pdist - radius - params.post_radius
+    post = sep_post < sep_end
+    nx = jnp.stack([jnp.where(post, pdx * inv_pdist, -sx), jnp.zeros_like(px)])
+    ny = jnp.stack([jnp.where(post, pdy * inv_pdist, 0.0), -sy])
+    sep = jnp.stack([jnp.where(post, sep_post, sep_end), geo.hw + params.wall_margin - sy * py - radius])
     return nx, ny, sep, vx[None] * nx + vy[None] * ny
 
 
@@ -158,9 +173,9 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     Contacts come in four blocks, each with its own layout: agent-agent pairs (once per unordered pair,
     ``[P, B]``, gathered by static indices and scattered back by an incidence product), agent-ball pairs (row k
     = agent k and the ball, ``[A, B]``: no gather, the ball's share is a sum over the rows), and the static
-    contacts of the agents (``[3, A, B]``) and of the ball (``[3, B]``): every disc meets only its nearest side
-    wall, its nearest end wall and its nearest goal post. Normals of pairs point from the first body to the
-    second (agent -> ball), of static contacts from the obstacle into the disc."""
+    contacts of the agents (``[2, A, B]``) and of the ball (``[2, B]``): every disc meets only its nearest side
+    wall and its nearest goal post or end wall (:func:`_static_contacts`). Normals of pairs point from the first
+    body to the second (agent -> ball), of static contacts from the obstacle into the disc."""
     num_a, batch = b.x.shape
     dt = params.dt
     ra, rb = params.agent_radius, params.ball_radius
@@ -194,7 +209,7 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     bvn0 = (b.bvx[None] - vx) * bnx + (b.bvy[None] - vy) * bny
     btarget = _normal_target(bsep, bvn0, params.restitution_agent_ball, params)
 
-    # ---- static contacts: agents [3, A, B], ball [3, B] -----------------------------------------------
+    # ---- static contacts: agents [2, A, B], ball [2, B] -----------------------------------------------
     s_nx, s_ny, s_sep, s_vn0 = _static_contacts(x, y, vx, vy, ra, geo, params)
     s_act = active[None] & (s_sep < SPECULATIVE_MARGIN)
     s_target = _normal_target(s_sep, s_vn0, params.restitution_static, params)
