@@ -110,12 +110,6 @@ def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 
     return measure
 
 
-def bench_ours(batch: int, seconds: float, scan_length: int, warmup_calls: int, devices: int = 1,
-               contact_iterations: int | None = None) -> float:
-    """Env steps per second of SoccerEnv (3v3) at this batch size: :func:`ours_runner` measured once."""
-    return ours_runner(batch, scan_length, warmup_calls, devices, contact_iterations)(seconds)
-
-
 def bench_vmas(batch: int, seconds: float, warmup_steps: int, red_ai: bool, match_rate: bool) -> float | None:
     """Env steps per second of VMAS football (3v3) at this batch size, or None if VMAS is not installed."""
     try:
@@ -271,7 +265,7 @@ def main() -> None:
                       "ours_one_device_env_steps_per_s": round(one[b], 1),
                       "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2),
                       "contact_iterations": contact_iterations,
-                      "rounds": len(ratios.get(b, [])) or (args.rounds if b == JSON_BATCH else 1),
+                      "rounds": args.rounds if b == JSON_BATCH else 1,
                       "round_ratios": [round(r, 2) for r in ratios.get(b, [])]}))
 
 

@@ -136,8 +136,9 @@ def _pair_tables(n_bodies: int):
 
 def min_wall_margin(params: EnvParams) -> float:
     """The smallest ``wall_margin`` for which no disc can be within the solver's reach
-    (:data:`SPECULATIVE_MARGIN`) of a goal post and of the end wall behind it at once: ``2 * agent_radius +
-    post_radius + 2 * SPECULATIVE_MARGIN`` (0.349 m by default; the walls stand 0.42 m outside the lines).
+    (:data:`SPECULATIVE_MARGIN`) of a goal post and of the end wall behind it at once: twice the larger disc
+    radius (the agents') plus ``post_radius`` plus ``2 * SPECULATIVE_MARGIN`` (0.349 m by default; the walls
+    stand 0.42 m outside the lines).
     :func:`_static_contacts` relies on it to give the post and the end wall one contact row."""
     return 2.0 * max(params.agent_radius, params.ball_radius) + params.post_radius + 2.0 * SPECULATIVE_MARGIN
 
@@ -150,7 +151,7 @@ def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
     The post and the end wall share a row because a disc can never be in reach of both: the end wall stands
     ``wall_margin`` behind the goal line, more than a disc's diameter plus a post and twice the speculative
     margin (:func:`min_wall_margin`, checked by ``EnvParams.validate``). That leaves 2 rows instead of 3 per disc
-    for every substep's set-up and solver iterations (5 % of a step)."""
+    for every substep's set-up and solver iterations (4-5 % of a step)."""
     sx = jnp.where(px >= 0, 1.0, -1.0)
     sy = jnp.where(py >= 0, 1.0, -1.0)
     pdx = px - sx * geo.hl
