@@ -76,8 +76,10 @@ def test_dash_and_kick_in_our_physics(env_server):
     d = math.hypot(k0[0], k0[1])
     eff = 100 * KPR * (1 - 0.25 * (d - SIZE - BALL) / KMARGIN)
     b = _ball(fs)
-    assert b[2] == pytest.approx(eff * BALL_DECAY, rel=0.02)  # our rolling resistance over a cycle
-    assert b[0] == pytest.approx(eff * (1 - BALL_DECAY) / 0.0385, rel=0.05)
+    # as Sim2D's model: the ball moves by its velocity, then decays by ball_decay (our rolling resistance over a
+    # cycle); fullstate prints 1e-4, our world is float32 (5e-7 m ours, 1e-5 Sim2D m)
+    assert b[0] == pytest.approx(eff, abs=1.5e-4)
+    assert b[2] == pytest.approx(eff * BALL_DECAY, abs=1.5e-4)  # fullstate prints 1e-4
     # our bot moves its agents (blue) in play_on
     blue0 = [_fs(fs, "r", u)[:2] for u in (1, 2, 3)]
     for _ in range(5):

@@ -41,9 +41,18 @@ def _setup(st, moves="(move -20 0)", version=18, goalie=True, drain=True):
     return c
 
 
+def _in_play(st, moves="(move -20 0)", **kw):
+    """A client placed by ``moves`` before the kick-off, returned once the kick-off is announced (players move
+    from then on: before the kick-off rcssserver only turns them)."""
+    c = _setup(st, moves, drain=False, **kw)
+    if not any("kick_off_l" in m for m in c.inbox):
+        c.recv_until(lambda m: "kick_off_l" in m)
+    return c
+
+
 def test_move_and_dash_follow_the_model():
-    with running_server(team_size=1, fullstate=True, kick_off_wait=1000) as st:
-        c = _setup(st)
+    with running_server(team_size=1, fullstate=True, kick_off_wait=3) as st:
+        c = _in_play(st)
         fs = last(c.think(), "(fullstate")
         assert _fs_me(fs)[:5] == [-20.0, 0.0, 0.0, 0.0, 0.0]
         c.think("(dash 100)")
@@ -60,8 +69,8 @@ def test_move_and_dash_follow_the_model():
 def _run_dashes(cmds: list[str], start="(move -20 0)"):
     """Positions / velocities after each cycle from fullstate, for a list of per-cycle commands."""
     out = []
-    with running_server(team_size=1, fullstate=True, kick_off_wait=1000) as st:
-        c = _setup(st, start)
+    with running_server(team_size=1, fullstate=True, kick_off_wait=3) as st:
+        c = _in_play(st, start)
         c.think()
         c.think()
         for cmd in cmds:
@@ -96,8 +105,8 @@ def test_dash_sequence_direction_and_decay():
 
 
 def test_turn_with_inertia_and_neck():
-    with running_server(team_size=1, fullstate=True, kick_off_wait=1000) as st:
-        c = _setup(st)
+    with running_server(team_size=1, fullstate=True, kick_off_wait=3) as st:
+        c = _in_play(st)
         c.think()
         c.think("(dash 100)")
         fs = last(c.think("(turn 60)(turn_neck -30)"), "(fullstate")

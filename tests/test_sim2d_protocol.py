@@ -273,9 +273,9 @@ def test_messages_without_nul_get_a_warning_but_are_executed():
     with running_server(team_size=1) as st:
         c = Client(st.port)
         _handshake(c)
-        c.send("(turn_neck 30)", nul=False)
+        c.send("(turn_neck 45)", nul=False)
         assert c.recv_until(lambda m: m.startswith("(warning")) == "(warning message_not_null_terminated)"
         sb = last(c.think(), "(sense_body")
         sb = last(c.think(), "(sense_body") or sb
-        assert pairs(sx(sb))["head_angle"] == "30"
+        assert pairs(sx(sb))["head_angle"] == "45"
         c.close()

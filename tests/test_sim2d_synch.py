@@ -126,22 +126,36 @@ def test_cli_rejects_bad_values_with_the_range(capsys):
         (["--team-size", "0"], ["--team-size", "0", "[1, 11]"]),
         (["--port", "70000"], ["--port", "70000", "65535"]),
         (["--half-time", "-1"], ["--half-time", "-1"]),
+        (["--synch-timeout", "100"], ["--synch-timeout", "100", "60"]),
         (["--blue", "no/such/checkpoint"], ["--blue", "no/such/checkpoint", "bot"]),
+        (["--blue-name", "bad name"], ["--blue-name", "bad name"]),
+        (["--capabilities", "fast"], ["--capabilities", "fast", "matched"]),
+        (["--port", "x"], ["--port", "x"]),
     ):
         with pytest.raises(SystemExit) as e:
             server_mod.main(argv)
         assert e.value.code == 2
-        err = capsys.readouterr().err
+        err = " ".join(capsys.readouterr().err.replace("│", " ").split())
         for w in words:
             assert w in err, (argv, err)
 
 
-def test_cli_help_documents_every_option():
-    text = server_mod.build_parser().format_help()
-    for action in server_mod.build_parser()._actions:
-        for opt in action.option_strings:
-            assert opt in text
-        assert action.help, action.option_strings
+def test_cli_help_documents_every_option(capsys):
+    import dataclasses
+
+    with pytest.raises(SystemExit) as e:
+        server_mod.parse_args(["--help"])
+    assert e.value.code == 0
+    text = " ".join(capsys.readouterr().out.replace("│", " ").split())
+    for f in dataclasses.fields(server_mod.ServeArgs):
+        assert "--" + f.name.replace("_", "-") in text, f.name
+    # every option's help text (the field's docstring) is shown
+    for phrase in ("Player port, 0 = any free port", "Players per team, 1-11", "top speed, acceleration",
+                   "Also write the JSON summary to this file", "seconds to wait for (done)"):
+        assert phrase in text, phrase
+    a = server_mod.parse_args(["--synch", "--no-noise", "--team-size", "2", "--capabilities", "matched"])
+    cfg = a.server_config()
+    assert cfg.synch and not cfg.noise and cfg.game.team_size == 2 and cfg.capabilities == "matched"
 
 
 def test_cli_serves_a_game_and_prints_the_summary():

@@ -14,8 +14,9 @@ public code's time factor 10, also Sim2D's own 100 ms step), so one second is th
 
 **Models** (all in Sim2D units: m, m/cycle, degrees, cycles), after rcssserver 19 (see ``docs/sim2d.md``):
 
-* dash: ``accel = effort * power * dir_rate(dir) * dash_power_rate`` in direction ``body + dir``; stamina use
-  ``power`` (at most ``stamina + extra_stamina``);
+* dash (rcssserver 19's two legs): each leg ``accel = effort * power * dir_rate(dir) * dash_power_rate`` in
+  direction ``body + dir`` from its share of the stamina use ``power`` (at most ``stamina + extra_stamina``);
+  the mean of the legs' accelerations is queued and their difference turns the body;
 * step: accel clipped to ``player_accel_max``, ``vel += accel`` clipped to ``player_speed_max``, noise
   ``polar(U(0, player_rand * |vel|), U(-pi, pi))``, ``pos += vel``, ``vel *= player_decay``;
 * turn: ``body += (1 + U(-player_rand, player_rand)) * moment / (1 + inertia_moment * |vel|)``;
@@ -34,6 +35,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+
+from marladona.sim2d.sexp import fmt
 
 SIM2D_LENGTH_SCALE = 19.0
 """Sim2D metres per metre of our field (public MARLadona constant ``SIMULATION2D_SCALER``)."""
@@ -65,6 +68,35 @@ def wrap_deg(a: float) -> float:
 def wrap_rad(a: float) -> float:
     """Normalise an angle in radians to (-pi, pi]."""
     return math.radians(wrap_deg(math.degrees(a)))
+
+
+def normalize_rad(a: float) -> float:
+    """rcssserver's ``normalize_angle``: radians to [-pi, pi] (both ends kept as they come)."""
+    if abs(a) > 2.0 * math.pi:
+        a = math.fmod(a, 2.0 * math.pi)
+    if a < -math.pi:
+        a += 2.0 * math.pi
+    if a > math.pi:
+        a -= 2.0 * math.pi
+    return a
+
+
+def rcss_deg(rad: float) -> int:
+    """An angle as rcssserver prints it in ``sense_body`` and v8+ ``hear`` (``Rad2IDeg`` of the normalised
+    angle): whole degrees, truncated toward zero (-15.9 -> -15, 9.99 -> 9; -pi -> -180, pi -> 180)."""
+    return int(math.degrees(normalize_rad(rad)))
+
+
+def rcss_deg_round(rad: float) -> int:
+    """rcssserver's ``Rad2IDegRound`` of the normalised angle (``see`` v7+, v7 ``hear``): whole degrees,
+    rounded to the nearest, halves to even (C's ``rint``)."""
+    return int(round(math.degrees(normalize_rad(rad))))
+
+
+def advertised(x: float) -> float:
+    """``x`` as the parameter messages print it (``%g``, 6 significant digits): the server simulates the
+    values it sends."""
+    return float(fmt(float(x)))
 
 
 def polar(r: float, deg: float) -> tuple[float, float]:
@@ -178,6 +210,97 @@ class ModelParams:
     visible_distance: float = 3.0
 
 
+def ball_travel_factor(damping: float, dt: float, substeps: int) -> float:
+    """Our ball's displacement over one cycle divided by ``velocity * cycle``.
+
+    Our physics decays the ball's velocity at every substep (factor ``q = exp(-damping * dt)``) and then
+    moves it, so over ``n`` substeps a ball of velocity ``v`` at the start of a cycle moves
+    ``v * dt * (q + q^2 + ... + q^n)`` and ends the cycle with ``v * q^n``. Sim2D moves the ball by its full
+    velocity and then decays it by ``ball_decay = q^n``. The Sim2D velocity of our ball is therefore its
+    velocity times this factor (``(q + ... + q^n) / n``, 0.976 for the served game's ball): with it a client's
+    ``pos += vel; vel *= ball_decay`` is exactly the motion of our ball.
+    """
+    q = math.exp(-damping * dt)
+    return sum(q**i for i in range(1, substeps + 1)) / substeps
+
+
+CAPABILITIES = ("native", "matched")
+"""``native``: rcssserver's player and kick parameters; ``matched``: the Sim2D team's top speed,
+acceleration and kick speed are our agents' (see :func:`matched_capabilities`)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class AgentLimits:
+    """Our agents' motion and kick limits (from ``EnvParams``), in our units."""
+
+    max_speed_forward: float
+    """m/s, body +x."""
+    max_speed_backward: float
+    """m/s, body -x."""
+    max_speed_lateral: float
+    """m/s, body +-y."""
+    velocity_gain: float
+    """1/s: the velocity controller's ``force_gain / agent_mass``."""
+    dt: float
+    """Physics substep (s)."""
+    substeps: int
+    """Substeps per cycle."""
+    max_kick_speed: float
+    """m/s: the fastest ball a kick commands (``max(kick_speed_forward, kick_speed_lateral)``)."""
+
+    @classmethod
+    def from_env(cls, params, substeps: int) -> AgentLimits:
+        return cls(
+            max_speed_forward=float(params.max_speed_forward),
+            max_speed_backward=float(params.max_speed_backward),
+            max_speed_lateral=float(params.max_speed_lateral),
+            velocity_gain=float(params.force_gain) / float(params.agent_mass),
+            dt=float(params.dt),
+            substeps=int(substeps),
+            max_kick_speed=max(float(params.kick_speed_forward), float(params.kick_speed_lateral)),
+        )
+
+
+def matched_capabilities(
+    model: ModelParams, ptype: PlayerType, limits: AgentLimits, scales: Scales, ball_travel: float
+) -> tuple[ModelParams, PlayerType]:
+    """The Sim2D parameters under which a Sim2D player's top speed, acceleration and kick speed are our
+    agents'.
+
+    Our agents follow a velocity controller: over one cycle the gap to the commanded velocity shrinks by
+    ``r = (1 - velocity_gain * dt) ** substeps``, so from velocity ``v`` at full command ``v' = r v + (1 - r)
+    v_max``. Sim2D's dash gives ``u' = player_decay * u + accel``: the same sequence with ``player_decay = r``
+    and a full-power dash's ``accel = (1 - r) * v_max`` (``dash_power_rate = accel / max_dash_power``,
+    ``player_accel_max = accel``), capped at ``player_speed_max = v_max``. Side and back dashes reach our
+    lateral and backward limits (``side_dash_rate``, ``back_dash_rate`` = their ratio to the forward limit).
+    A full-power kick of a ball at rest from the best position reaches our fastest kick:
+    ``kick_power_rate * maxpower = ball_accel_max = ball_speed_max`` = that speed in Sim2D units (times
+    ``ball_travel``, see :func:`ball_travel_factor`). Every other parameter keeps its value.
+    """
+    per_cycle = scales.length * scales.cycle_s  # m/s -> Sim2D m/cycle
+    keep = (1.0 - limits.velocity_gain * limits.dt) ** limits.substeps
+    v_max = limits.max_speed_forward * per_cycle
+    accel = (1.0 - keep) * v_max
+    kick = limits.max_kick_speed * per_cycle * ball_travel
+    a = advertised
+    model = dataclasses.replace(
+        model,
+        player_accel_max=a(accel),
+        side_dash_rate=a(limits.max_speed_lateral / limits.max_speed_forward),
+        back_dash_rate=a(limits.max_speed_backward / limits.max_speed_forward),
+        ball_accel_max=a(kick),
+        ball_speed_max=a(kick),
+    )
+    ptype = dataclasses.replace(
+        ptype,
+        player_speed_max=a(v_max),
+        player_decay=a(keep),
+        dash_power_rate=a(accel / model.max_dash_power),
+        kick_power_rate=a(kick / model.maxpower),
+    )
+    return model, ptype
+
+
 def model_for_our_world(
     *,
     agent_radius: float,
@@ -186,29 +309,40 @@ def model_for_our_world(
     ball_damping: float,
     scales: Scales,
     noise: bool = True,
+    capabilities: str = "native",
+    limits: AgentLimits | None = None,
+    ball_travel: float = 1.0,
 ) -> tuple[ModelParams, PlayerType]:
     """The Sim2D model parameters that match our world at the given scales.
 
     Sizes come from our bodies (an agent of radius 0.1 m is a Sim2D player of size 1.9 m); the kickable area
     is our kick radius; catch, tackle and feel distances keep their Sim2D reach *beyond the bodies'
-    surfaces*; the ball decay per cycle is our rolling resistance over one cycle. Movement and stamina keep
-    the Sim2D values.
+    surfaces*; the ball decay per cycle is our rolling resistance over one cycle. Movement, kick and stamina
+    keep the Sim2D values (``capabilities="native"``), or movement and kick take our agents' ``limits``
+    (``"matched"``, see :func:`matched_capabilities`).
     """
-    player_size = agent_radius * scales.length
-    ball_size = ball_radius * scales.length
-    kickable_margin = max(kick_radius * scales.length - player_size - ball_size, 1e-3)
+    if capabilities not in CAPABILITIES:
+        raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
+    a = advertised
+    player_size = a(agent_radius * scales.length)
+    ball_size = a(ball_radius * scales.length)
+    kickable_margin = a(max(kick_radius * scales.length - player_size - ball_size, 1e-3))
     grow = (player_size + ball_size) - (0.3 + 0.085)  # extra reach because our bodies are bigger
     model = ModelParams(
         player_rand=0.1 if noise else 0.0,
         ball_size=ball_size,
-        ball_decay=math.exp(-ball_damping * scales.cycle_s),
-        catchable_area_l=1.2 + grow,
-        tackle_dist=2.0 + grow,
-        visible_distance=3.0 + grow,
+        ball_decay=a(math.exp(-ball_damping * scales.cycle_s)),
+        catchable_area_l=a(1.2 + grow),
+        tackle_dist=a(2.0 + grow),
+        visible_distance=a(3.0 + grow),
     )
     ptype = PlayerType(
         player_size=player_size, kickable_margin=kickable_margin, kick_rand=0.1 if noise else 0.0
     )
+    if capabilities == "matched":
+        if limits is None:
+            raise ValueError("capabilities='matched' needs our agents' limits")
+        model, ptype = matched_capabilities(model, ptype, limits, scales, ball_travel)
     return model, ptype
 
 
@@ -257,20 +391,65 @@ def clip(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
-def dash(
-    b: Body, power: float, direction: float, model: ModelParams, ptype: PlayerType
-) -> tuple[float, float]:
-    """Execute ``(dash POWER DIR)``: use stamina and queue the acceleration. Returns the queued accel."""
+def _leg(power: float, direction: float, model: ModelParams) -> tuple[float, float]:
+    """One leg's dash command as rcssserver's ``Leg::dash`` keeps it: power and direction clipped, the
+    direction rounded to ``dash_angle_step``."""
     power = clip(power, model.min_dash_power, model.max_dash_power)
     direction = clip(direction, model.min_dash_angle, model.max_dash_angle)
     if model.dash_angle_step > 0:
         direction = model.dash_angle_step * round(direction / model.dash_angle_step)
-    power = min(power, b.stamina + ptype.extra_stamina)
-    b.stamina = max(0.0, b.stamina - power)
-    eff = b.effort * power * dash_dir_rate(direction, model) * ptype.dash_power_rate
-    ax, ay = polar(eff, b.body + direction)
+    return power, direction
+
+
+def _leg_accel(b: Body, leg: tuple[float, float], consumed: float, model: ModelParams, ptype: PlayerType):
+    """rcssserver's ``Leg::calcDashAccel``: the acceleration of one leg that used ``consumed`` stamina."""
+    power = clip(-consumed if leg[0] < 0 else 2.0 * consumed, model.min_dash_power, model.max_dash_power)
+    rate = clip(dash_dir_rate(leg[1], model), 0.0, 1.0)
+    mag = abs(b.effort * power * rate * ptype.dash_power_rate)
+    t = normalize_rad(math.radians(b.body) + math.radians(leg[1]))  # rcssserver's angles are radians
+    ax, ay = mag * math.cos(t), mag * math.sin(t)
+    return (-ax, -ay) if power < 0 else (ax, ay)
+
+
+def dash(
+    b: Body,
+    left: tuple[float, float],
+    right: tuple[float, float],
+    model: ModelParams,
+    ptype: PlayerType,
+    rng: random.Random | None = None,
+) -> tuple[float, float]:
+    """Execute a dash, rcssserver 19's ``applyDashEffect``: ``left`` and ``right`` are the legs' ``(power,
+    dir)`` (``(dash POWER DIR)`` gives both legs the same). Uses stamina, queues the mean of the legs'
+    accelerations and turns the body by the difference of the legs' forward velocities over the player's
+    width. Returns the queued acceleration.
+
+    Each leg needs ``power / 2`` stamina (``-power`` backward); the total is capped at ``stamina +
+    extra_stamina`` and shared as rcssserver shares it: the left leg gets ``c * l / (l + r)``, the right leg
+    ``c * r / (l' + r)`` with the already rescaled left share ``l'``. Below ``stamina + extra_stamina = 100``
+    equal legs therefore get unequal power and the body turns.
+    """
+    legs = (_leg(*left, model), _leg(*right, model))
+    need = [-p if p < 0 else 0.5 * p for p, _ in legs]
+    total = need[0] + need[1]
+    if total < 1.0e-5:
+        return 0.0, 0.0
+    total = min(total, b.stamina + ptype.extra_stamina)
+    left_use = total * need[0] / (need[0] + need[1])
+    right_use = total * need[1] / (left_use + need[1])
+    al = _leg_accel(b, legs[0], left_use, model, ptype)
+    ar = _leg_accel(b, legs[1], right_use, model, ptype)
+    ux, uy = math.cos(math.radians(b.body)), math.sin(math.radians(b.body))
+    forward_l = ux * (b.vx + al[0]) + uy * (b.vy + al[1])
+    forward_r = ux * (b.vx + ar[0]) + uy * (b.vy + ar[1])
+    ax, ay = (al[0] + ar[0]) / 2.0, (al[1] + ar[1]) / 2.0
     b.ax += ax
     b.ay += ay
+    omega = (forward_l - forward_r) / (ptype.player_size * 2.0)
+    if omega != 0.0:
+        noise = rng.uniform(-model.player_rand, model.player_rand) if (rng and model.player_rand > 0) else 0.0
+        b.body = wrap_deg(b.body + math.degrees((1.0 + noise) * omega))
+    b.stamina = max(0.0, b.stamina - total)
     return ax, ay
 
 
@@ -315,12 +494,17 @@ def integrate(
     return b.vx, b.vy
 
 
-def after_move(b: Body, dx: float, dy: float, ptype: PlayerType) -> None:
-    """Record the displacement the player really made this cycle and decay its velocity."""
+def after_move(
+    b: Body, dx: float, dy: float, ptype: PlayerType, vel: tuple[float, float] | None = None
+) -> None:
+    """Record the displacement the player really made this cycle and decay its velocity: ``vel`` (the
+    velocity it moved with, when nothing changed its move; exact, free of our world's float32 rounding) or
+    the displacement."""
     b.x += dx
     b.y += dy
-    b.vx = dx * ptype.player_decay
-    b.vy = dy * ptype.player_decay
+    vx, vy = vel if vel is not None else (dx, dy)
+    b.vx = vx * ptype.player_decay
+    b.vy = vy * ptype.player_decay
 
 
 def update_stamina(b: Body, model: ModelParams, ptype: PlayerType) -> None:

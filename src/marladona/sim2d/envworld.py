@@ -9,7 +9,9 @@ jitted function from the environment's observation.
 The environment is configured for the Sim2D field: length 105 / scale, width 68 / scale, goal 14.02 / scale
 (one field level), one control step per Sim2D cycle (``dt = cycle_s / substeps``), no time limit and no
 automatic reset (the server's referee runs the game), and a fixed ball rolling resistance that the server
-advertises as ``ball_decay``.
+advertises as ``ball_decay``. Our physics decays the ball at every substep and moves it in between; the ball's
+Sim2D velocity is its velocity times :func:`bridge.ball_travel_factor`, so that Sim2D's ``pos += vel; vel *=
+ball_decay`` is exactly our ball's motion (reported, advertised and applied to kicks alike).
 """
 
 from __future__ import annotations
@@ -66,6 +68,7 @@ class EnvWorld(World):
         noise: bool = True,
         seed: int = 0,
         substeps: int = 4,
+        capabilities: str = "native",
     ):
         self.team_size = team_size
         self.scales = scales
@@ -73,7 +76,9 @@ class EnvWorld(World):
         policy, overrides = load_policy(blue, base)
         self.config = EnvConfig(max_team_size=team_size, substeps=substeps, auto_reset=False, **overrides)
         self.env = SoccerEnv(self.config)
-        damping = 0.5 * (base.ball_damping_min + base.ball_damping_max)
+        # the mid-range rolling resistance, adjusted so that its decay per cycle is the advertised ball_decay
+        mid = 0.5 * (base.ball_damping_min + base.ball_damping_max)
+        damping = -math.log(bridge.advertised(math.exp(-mid * scales.cycle_s))) / scales.cycle_s
         L = scales.length
         self.params = self.env.default_params.replace(
             field_lengths=(PITCH_LENGTH / L,),
@@ -89,6 +94,9 @@ class EnvWorld(World):
             team_size_max=team_size,
         )
         self.params.validate(self.config)
+        self.ball_travel = bridge.ball_travel_factor(damping, self.params.dt, substeps)
+        """Sim2D ball velocity / our ball velocity (scaled): what our ball moves per cycle, see
+        :func:`bridge.ball_travel_factor`."""
         self.model, self.ptype = bridge.model_for_our_world(
             agent_radius=self.params.agent_radius,
             ball_radius=self.params.ball_radius,
@@ -96,6 +104,9 @@ class EnvWorld(World):
             ball_damping=damping,
             scales=scales,
             noise=noise,
+            capabilities=capabilities,
+            limits=bridge.AgentLimits.from_env(self.params, substeps),
+            ball_travel=self.ball_travel,
         )
         self.internal = frozenset() if policy is None or blue == "sim2d" else frozenset(range(team_size))
         self._ext_mask = np.ones((1, self.num_slots), bool)
@@ -162,7 +173,7 @@ class EnvWorld(World):
             self._pose[i] = (*sc.pos_to_sim(x, y), sc.yaw_to_sim(th))
             self._vel[i, :2] = sc.vel_to_sim(self._vel_ours[i, 0], self._vel_ours[i, 1])
         self._ball[:2] = sc.pos_to_sim(*self._ball_ours[:2])
-        self._ball[2:] = sc.vel_to_sim(*self._ball_ours[2:])
+        self._ball[2:] = np.array(sc.vel_to_sim(*self._ball_ours[2:])) * self.ball_travel
 
     def _push(
         self,
@@ -208,7 +219,8 @@ class EnvWorld(World):
 
     def set_ball(self, x, y, vx=0.0, vy=0.0):
         sc = self.scales
-        self._push(ball_ours=np.array([*sc.pos_to_ours(x, y), *sc.vel_to_ours(vx, vy)]))
+        k = 1.0 / self.ball_travel
+        self._push(ball_ours=np.array([*sc.pos_to_ours(x, y), *sc.vel_to_ours(vx * k, vy * k)]))
 
     def step(self, ext, ball_vel):
         sc = self.scales
@@ -220,7 +232,7 @@ class EnvWorld(World):
             agent_vel[0, s] = (vx, vy, dyaw / sc.cycle_s)
         ball_dv = np.zeros((1, 2), np.float32)
         if ball_vel is not None:
-            nvx, nvy = sc.vel_to_ours(*ball_vel)
+            nvx, nvy = sc.vel_to_ours(ball_vel[0] / self.ball_travel, ball_vel[1] / self.ball_travel)
             ball_dv[0] = (nvx - self._ball_ours[2], nvy - self._ball_ours[3])
         before_ball = self._ball_ours.copy()
         self._key, k = jax.random.split(self._key)

@@ -7,14 +7,15 @@ sim2d``).
                     half_time_s: float = 15.0, synch: bool = True, fullstate: bool = False,
                     host: str = "127.0.0.1", seed: int = 0, game_timeout_s: float = 600.0,
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
-                    connect_wait: int = 300) -> dict
+                    connect_wait: int = 300, capabilities: str = "native") -> dict
 
 For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
 placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
 e.g. ``"/opt/helios-base/src/start.sh -h {host} -p {port} -P {coach_port} -t HELIOS -n {team_size}"``. The
 team plays side l (our red); ``blue`` (``bot`` or a checkpoint path) plays side r. When the game is over the
 team's process group is terminated. The result counts wins / draws / losses from blue's point of view and
-averages the game metrics.
+averages the game metrics. ``capabilities="matched"`` gives the Sim2D team our agents' top speed, acceleration
+and kick speed (see ``serve-sim2d --capabilities``).
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import signal
 import subprocess
 import tempfile
 
+from marladona.sim2d.bridge import CAPABILITIES
 from marladona.sim2d.game import GameConfig
 from marladona.sim2d.server import ServerConfig, Sim2DServer
 
@@ -96,6 +98,7 @@ def run_sim2d_games(
     world: str = "env",
     kick_off_wait: int = 20,
     connect_wait: int = 300,
+    capabilities: str = "native",
 ) -> dict:
     """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
     docstring).
@@ -106,6 +109,8 @@ def run_sim2d_games(
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
+    if capabilities not in CAPABILITIES:
+        raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
     if not team_cmd.strip():
         raise ValueError("team_cmd is empty; give the command that starts the Sim2D team")
     log_dir = log_dir or tempfile.mkdtemp(prefix="sim2d-team-")
@@ -122,7 +127,9 @@ def run_sim2d_games(
             kick_off_wait=kick_off_wait,
             connect_wait=connect_wait,
         )
-        cfg = ServerConfig(host=host, port=0, coach_port=0, synch=synch, world=world, game=gc)
+        cfg = ServerConfig(
+            host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc
+        )
         per_game.append(
             asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))
         )
@@ -151,5 +158,6 @@ def run_sim2d_games(
         "cycles_per_s": sum(rates) / len(rates) if rates else None,
         "client_warnings": [w for g in per_game for w in g["client_warnings"]][:200],
         "client_lost_kicks": sum(g["client_lost_kicks"] for g in per_game),
+        "capabilities": capabilities,
         "per_game": per_game,
     }

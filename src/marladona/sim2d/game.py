@@ -324,20 +324,12 @@ class Game:
                 return name, (to_float(a[0]),)
             if name == "dash":
                 if len(a) in (1, 2) and not any(isinstance(x, list) for x in a):
-                    return name, (to_float(a[0]), to_float(a[1]) if len(a) == 2 else 0.0)
+                    leg = (to_float(a[0]), to_float(a[1]) if len(a) == 2 else 0.0)
+                    return name, (leg, leg)
                 if len(a) == 2 and all(isinstance(x, list) and len(x) == 3 and x[0] in ("l", "r") for x in a):
                     legs = {x[0]: (to_float(x[1]), to_float(x[2])) for x in a}
-                    if len(legs) == 2:  # v19 two-leg dash: identical legs are the classic dash
-                        (pl, dl), (pr, dr) = legs["l"], legs["r"]
-                        return name, (
-                            (pl + pr) / 2.0,
-                            math.degrees(
-                                math.atan2(
-                                    math.sin(math.radians(dl)) + math.sin(math.radians(dr)),
-                                    math.cos(math.radians(dl)) + math.cos(math.radians(dr)),
-                                )
-                            ),
-                        )
+                    if len(legs) == 2:  # v19 two-leg dash
+                        return name, (legs["l"], legs["r"])
                 raise CommandError
             if name in ("kick", "move", "change_focus") and len(a) == 2:
                 return name, (to_float(a[0]), to_float(a[1]))
@@ -390,9 +382,9 @@ class Game:
         p.body_done = True
         return True
 
-    def _cmd_dash(self, p: Player, power: float, direction: float):
+    def _cmd_dash(self, p: Player, left: tuple[float, float], right: tuple[float, float]):
         if self._body_free(p):
-            bridge.dash(p.b, power, direction, self.model, self.ptype)
+            bridge.dash(p.b, left, right, self.model, self.ptype, self.rng)
             p.counts["dash"] += 1
 
     def _cmd_turn(self, p: Player, moment: float):
@@ -744,39 +736,23 @@ class Game:
         ref = self.referee
         mode_before = ref.mode
         self._sync_active()
-        ext = {}
-        planned = {}
-        for p in self.external_players():
-            dx, dy = bridge.integrate(p.b, self.model, self.ptype, self.rng)
-            planned[p.slot] = (p, dx, dy)
-            ext[p.slot] = (dx, dy, p.b.body)
-        collided: frozenset[int] = frozenset()
-        if ref.dead:
-            for p, dx, dy in planned.values():
-                bridge.after_move(p.b, dx, dy, self.ptype)
-                self._off_the_ball(p)
-            if planned:
-                self.world.set_poses({p.slot: (p.b.x, p.b.y, p.b.body) for p, _, _ in planned.values()})
-            res = WorldStep()
+        if ref.mode in ("before_kick_off", "time_over"):
+            # rcssserver: before the kick-off players only turn, their velocity and acceleration are zeroed;
+            # at time over nothing moves
+            for p in self.external_players():
+                p.b.ax = p.b.ay = 0.0
+                if ref.mode == "before_kick_off":
+                    p.b.vx = p.b.vy = 0.0
+            res, collided, ball_hit = WorldStep(), frozenset(), frozenset()
         else:
-            bvel = None
-            if self.ball_accel != [0.0, 0.0]:
-                _, _, bvx, bvy = self.world.ball()
-                bvel = bridge.apply_ball_accel((bvx, bvy), tuple(self.ball_accel), self.model)
-            before = {s: (p.b.x, p.b.y) for s, (p, _, _) in planned.items()}
-            res = self.world.step(ext, bvel)
-            poses = self.world.poses()
-            coll = set(res.collided)
-            for s, (p, dx, dy) in planned.items():
-                ax, ay = poses[s][0] - before[s][0], poses[s][1] - before[s][1]
-                if math.hypot(ax - dx, ay - dy) > 1e-3:
-                    coll.add(s)
-                bridge.after_move(p.b, ax, ay, self.ptype)
-            collided = frozenset(coll)
+            res, collided, ball_hit = self._move()
         self.ball_accel = [0.0, 0.0]
         self._refresh_internal()
         for p in self.players.values():
-            p.collision = ("player",) if p.slot in collided else ()
+            p.collision = tuple(
+                kind for kind, hit in (("ball", p.slot in ball_hit), ("player", p.slot in collided)) if hit
+            )
+        for p in self.players.values():
             if p.tackle_cycles > 0:
                 p.tackle_cycles -= 1
             if p.catch_ban > 0:
@@ -825,6 +801,51 @@ class Game:
             self.placed_ball = self.world.ball()[:2]
         for p in self.players.values():
             p.body_done = p.neck_done = p.kicked = False
+
+    def _move(self) -> tuple[WorldStep, frozenset[int], frozenset[int]]:
+        """Move the Sim2D players (and, in play, the world). Returns the world step, the slots whose move a
+        contact changed and the slots that ran into the ball."""
+        ref = self.referee
+        planned = {}
+        for p in self.external_players():
+            dx, dy = bridge.integrate(p.b, self.model, self.ptype, self.rng)
+            planned[p.slot] = (p, dx, dy)
+        bx, by, bvx, bvy = self.world.ball()
+        bvel = None
+        if not ref.dead and self.ball_accel != [0.0, 0.0]:
+            bvel = bridge.apply_ball_accel((bvx, bvy), tuple(self.ball_accel), self.model)
+        # rcssserver's ball collision: after both moved the player overlaps the ball
+        reach = self.ptype.player_size + self.model.ball_size
+        bnx, bny = (bx, by) if ref.dead else (bx + (bvel or (bvx, bvy))[0], by + (bvel or (bvx, bvy))[1])
+        ball_hit = frozenset(
+            s
+            for s, (p, dx, dy) in planned.items()
+            if p is not self.holder and math.hypot(p.b.x + dx - bnx, p.b.y + dy - bny) < reach
+        )
+        coll: set[int] = set()
+        if ref.dead:
+            for p, dx, dy in planned.values():
+                bridge.after_move(p.b, dx, dy, self.ptype)
+                self._off_the_ball(p)
+            if planned:
+                self.world.set_poses({p.slot: (p.b.x, p.b.y, p.b.body) for p, _, _ in planned.values()})
+            res = WorldStep()
+        else:
+            before = {s: (p.b.x, p.b.y) for s, (p, _, _) in planned.items()}
+            res = self.world.step({s: (dx, dy, p.b.body) for s, (p, dx, dy) in planned.items()}, bvel)
+            poses = self.world.poses()
+            coll = set(res.collided)
+            for s, (p, dx, dy) in planned.items():
+                ax, ay = poses[s][0] - before[s][0], poses[s][1] - before[s][1]
+                blocked = math.hypot(ax - dx, ay - dy) > 1e-3
+                if blocked and s not in ball_hit:
+                    coll.add(s)
+                bridge.after_move(p.b, ax, ay, self.ptype, vel=None if blocked else (dx, dy))
+        for s in ball_hit:
+            # rcssserver multiplies a colliding player's velocity by -0.1 (our world pushed the ball)
+            p, dx, dy = planned[s]
+            p.b.vx, p.b.vy = -0.1 * dx * self.ptype.player_decay, -0.1 * dy * self.ptype.player_decay
+        return res, frozenset(coll), ball_hit
 
     def _mode_changed(self, before: str) -> None:
         mode = self.referee.mode
@@ -891,7 +912,9 @@ class Game:
                 elif mate not in best:
                     best[mate] = (sp, msg)
             for mate, (sp, msg) in best.items():
-                d = round(bridge.wrap_deg(math.degrees(math.atan2(sp.b.y - q.b.y, sp.b.x - q.b.x)) - q.face))
+                d = (bridge.rcss_deg if q.version >= 8 else bridge.rcss_deg_round)(
+                    math.atan2(sp.b.y - q.b.y, sp.b.x - q.b.x) - math.radians(q.b.body)
+                )
                 msgs.append(
                     f'(hear {t} {d} our {sp.unum} "{msg}")' if mate else f'(hear {t} {d} opp "{msg}")'
                 )

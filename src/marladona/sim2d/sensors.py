@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH, wrap_deg
+from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH, rcss_deg, wrap_deg
 from marladona.sim2d.game import VIEW_INTERVAL, VIEW_WIDTHS, Game, Player
 from marladona.sim2d.sexp import fmt
 
@@ -73,16 +73,18 @@ def _q(v: float, q: float) -> float:
 
 
 def rint_deg(rad: float) -> int:
-    """Radians to whole degrees, rounding halves away from zero (as rcssserver's Rad2IDeg)."""
-    d = math.degrees(rad)
-    return int(math.floor(d + 0.5)) if d >= 0 else -int(math.floor(-d + 0.5))
+    """Radians to whole degrees, rounded to the nearest with halves to even: rcssserver's ``Rad2IDegRound``
+    (C's ``rint``), which ``see`` (v7+) and ``see_global`` use. ``sense_body`` and ``hear`` truncate instead
+    (:func:`marladona.sim2d.bridge.rcss_deg`)."""
+    return int(round(math.degrees(rad)))
 
 
 # ------------------------------------------------------------------------------------------------------------
 def sense_body(game: Game, p: Player) -> str:
     b, c, v = p.b, p.counts, p.version
     speed = _q(math.hypot(b.vx, b.vy), 0.01)
-    vdir = math.degrees(math.atan2(b.vy, b.vx)) if (b.vx or b.vy) else 0.0
+    # rcssserver: Rad2IDeg(normalize_angle(vel.th() - body - neck)), truncated; atan2(0, 0) = 0 at rest
+    vdir = rcss_deg(math.atan2(b.vy, b.vx) - math.radians(b.body) - math.radians(b.neck))
     parts = [f"(sense_body {game.referee.time}", f"(view_mode {p.view_quality} {p.view_width})"]
     if v >= 13:
         parts.append(
@@ -91,8 +93,8 @@ def sense_body(game: Game, p: Player) -> str:
     else:
         parts.append(f"(stamina {fmt(_q(b.stamina, 0.01))} {fmt(_q(b.effort, 1e-6))})")
     parts += [
-        f"(speed {fmt(speed)} {rint_deg(math.radians(wrap_deg(vdir - p.face)))})",
-        f"(head_angle {rint_deg(math.radians(b.neck))})",
+        f"(speed {fmt(speed)} {vdir})",
+        f"(head_angle {rcss_deg(math.radians(b.neck))})",
         f"(kick {c['kick']})",
         f"(dash {c['dash']})",
         f"(turn {c['turn']})",

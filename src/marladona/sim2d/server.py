@@ -2,8 +2,9 @@
 
 Entry points:
 
-* ``main(argv: list[str] | None = None) -> int``: the ``marladona serve-sim2d`` command line (``--help`` lists
-  every option). It serves one game and prints a result line and a JSON summary.
+* ``main(argv: list[str] | None = None) -> int``: the ``marladona serve-sim2d`` command line, generated from
+  :class:`ServeArgs` (tyro; ``--help`` lists every option). It serves one game and prints a result line and a
+  JSON summary.
 * :class:`Sim2DServer` (``await server.start()``, ``await server.run()`` -> summary dict, ``server.close()``)
   for programs and tests; :func:`make_world` builds the world a config asks for.
 
@@ -20,7 +21,6 @@ most). Real-time mode: the same every 100 ms of wall time, without ``(think)``.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import json
 import math
@@ -28,7 +28,9 @@ import os
 import sys
 import time
 from dataclasses import dataclass, field
+from typing import Literal
 
+from marladona.config import check_int, check_range
 from marladona.sim2d import bridge, params, sensors
 from marladona.sim2d.game import MAX_PLAYERS, TEAM_NAME_RE, Coach, CommandError, Game, GameConfig, Player
 from marladona.sim2d.sexp import SexpError, parse_list, to_float, to_int
@@ -61,6 +63,9 @@ class ServerConfig:
     length_scale: float = bridge.SIM2D_LENGTH_SCALE
     time_scale: float = bridge.SIM2D_TIME_SCALE
     noise: bool = True
+    capabilities: str = "native"
+    """``native`` or ``matched``: the Sim2D players' movement and kick parameters (see
+    :func:`bridge.matched_capabilities`)."""
     verbose: bool = False
     game: GameConfig = field(default_factory=GameConfig)
 
@@ -72,7 +77,19 @@ def make_world(cfg: ServerConfig) -> World:
     if cfg.world == "env":
         from marladona.sim2d.envworld import EnvWorld
 
-        return EnvWorld(team_size=g.team_size, scales=scales, blue=g.blue, noise=cfg.noise, seed=g.seed)
+        return EnvWorld(
+            team_size=g.team_size,
+            scales=scales,
+            blue=g.blue,
+            noise=cfg.noise,
+            seed=g.seed,
+            capabilities=cfg.capabilities,
+        )
+    limits = None
+    if cfg.capabilities == "matched":
+        from marladona.env.params import EnvParams
+
+        limits = bridge.AgentLimits.from_env(EnvParams().replace(dt=cfg.time_scale / 4), substeps=4)
     model, ptype = bridge.model_for_our_world(
         agent_radius=0.1,
         ball_radius=0.05,
@@ -80,6 +97,8 @@ def make_world(cfg: ServerConfig) -> World:
         ball_damping=0.385,
         scales=scales,
         noise=cfg.noise,
+        capabilities=cfg.capabilities,
+        limits=limits,
     )
     internal = frozenset() if g.blue == "sim2d" else frozenset(range(g.team_size))
     return KinematicWorld(g.team_size, scales, model, ptype, internal=internal)
@@ -563,182 +582,138 @@ def result_line(summary: dict) -> str:
     return f"result: {t['l'] or '(none)'} {s['l']} - {s['r']} {t['r'] or '(none)'}"
 
 
-def _ranged(name: str, kind, lo=None, hi=None):
-    def conv(text: str):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}={text!r} is not a valid {kind.__name__}") from None
-        if (
-            (lo is not None and v < lo)
-            or (hi is not None and v > hi)
-            or (kind is float and not math.isfinite(v))
+@dataclass(frozen=True)
+class ServeArgs:
+    """Serve one RoboCup Soccer Simulation 2D game (rcssserver protocol, player versions 7-19 and the online
+    coach) whose world is our environment. Sim2D clients (e.g. helios-base's start.sh -h 127.0.0.1 -p PORT -t
+    NAME) play side l (our red team); our policy plays side r (blue). Prints a result line and a JSON summary
+    when the game is over."""
+
+    host: str = "127.0.0.1"
+    """Address to bind (other addresses than 127.0.0.1 expose the server to the network)."""
+    port: int = 6000
+    """Player port, 0 = any free port."""
+    coach_port: int = 6002
+    """Online-coach port, 0 = any free port."""
+    synch: bool = False
+    """Synch mode: step as soon as every client sent (done) after (think), as fast as the clients allow;
+    otherwise real time, one cycle per 100 ms."""
+    synch_timeout: float = 1.25
+    """Synch mode: seconds to wait for (done) before stepping anyway."""
+    team_size: int = 3
+    """Players per team, 1-11."""
+    blue: str = "bot"
+    """Who plays blue (side r): 'bot' (the heuristic bot), a checkpoint path (a learned policy), 'idle' (our
+    agents stand still) or 'sim2d' (a second Sim2D team connects)."""
+    blue_name: str = "MARLadona"
+    """Team name of blue in Sim2D (1-15 characters of [-+_a-zA-Z0-9])."""
+    half_time: float = 15.0
+    """Length of a half in seconds of game time (10 cycles per second; 15 s halves make a game of 2 halves
+    last 30 s like our evaluation games)."""
+    halves: int = 2
+    """Number of halves."""
+    fullstate: bool = False
+    """Send fullstate (exact global state) to every player with each sense_body."""
+    no_noise: bool = False
+    """No movement, turn and kick noise for Sim2D players (player_rand = kick_rand = 0)."""
+    capabilities: Literal["native", "matched"] = "native"
+    """Sim2D players' movement and kick: 'native' (rcssserver's parameters) or 'matched' (their top speed,
+    acceleration and kick speed are our agents' limits; advertised and simulated alike)."""
+    kick_off_wait: int = 20
+    """Cycles before the automatic kick-off once every expected player is connected."""
+    connect_wait: int = 300
+    """Cycles after the first connection before kicking off without a full team."""
+    goal_wait: int = 50
+    """Cycles after a goal before the next kick-off."""
+    game_over_wait: int = 10
+    """Cycles of time_over before the server stops."""
+    world: Literal["env", "kinematic"] = "env"
+    """'env': our JAX environment; 'kinematic': pure Python point kinematics without contacts, for protocol
+    tests."""
+    length_scale: float = bridge.SIM2D_LENGTH_SCALE
+    """Sim2D metres per metre of our field (19: 105 x 68 m is 5.53 x 3.58 m)."""
+    time_scale: float = bridge.SIM2D_TIME_SCALE
+    """Seconds of our game per Sim2D cycle."""
+    seed: int = 0
+    """Random seed."""
+    summary_json: str | None = None
+    """Also write the JSON summary to this file."""
+    verbose: bool = False
+    """Log connections, missed cycles and ignored input."""
+
+    def __post_init__(self) -> None:
+        for name, lo, hi in (
+            ("port", 0, 65535),
+            ("coach_port", 0, 65535),
+            ("team_size", 1, MAX_PLAYERS),
+            ("halves", 1, 10),
+            ("kick_off_wait", 0, 100000),
+            ("connect_wait", 0, 100000),
+            ("goal_wait", 0, 10000),
+            ("game_over_wait", 0, 10000),
+            ("seed", 0, 2**31 - 1),
         ):
-            rng = f"[{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-            raise argparse.ArgumentTypeError(f"{name}={text} is out of range; allowed {rng}")
-        return v
+            check_int(_option(name), getattr(self, name), lo, hi)
+        for name, lo, hi in (
+            ("synch_timeout", 0.01, 60.0),
+            ("half_time", 0.1, 36000.0),
+            ("length_scale", 1.0, 1000.0),
+            ("time_scale", 0.01, 1.0),
+        ):
+            check_range(_option(name), getattr(self, name), lo, hi)
+        if not TEAM_NAME_RE.match(self.blue_name):
+            raise ValueError(f"--blue-name={self.blue_name!r}: allowed 1-15 characters of [-+_a-zA-Z0-9]")
+        if self.blue not in ("bot", "idle", "sim2d"):
+            if not os.path.exists(self.blue):
+                raise ValueError(
+                    f"--blue={self.blue!r}: no such checkpoint; allowed: bot, idle, sim2d or a checkpoint path"
+                )
+            if self.world == "kinematic":
+                raise ValueError(f"--blue={self.blue!r}: a checkpoint needs --world env")
 
-    return conv
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="marladona serve-sim2d",
-        description="Serve one RoboCup Soccer Simulation 2D game (rcssserver protocol, player versions "
-        "7-19 and the online coach) whose world is our environment. Sim2D clients (e.g. helios-base's "
-        "start.sh -h 127.0.0.1 -p PORT -t NAME) play side l (our red team); our policy plays side r "
-        "(blue). Prints a result line and a JSON summary when the game is over.",
-    )
-    p.add_argument(
-        "--host",
-        default="127.0.0.1",
-        help="address to bind (default 127.0.0.1; other addresses expose the server to the network)",
-    )
-    p.add_argument(
-        "--port",
-        type=_ranged("--port", int, 0, 65535),
-        default=6000,
-        help="player port, 0 = any free port (default 6000)",
-    )
-    p.add_argument(
-        "--coach-port",
-        type=_ranged("--coach-port", int, 0, 65535),
-        default=6002,
-        help="online-coach port, 0 = any free port (default 6002)",
-    )
-    p.add_argument(
-        "--synch",
-        action="store_true",
-        help="synch mode: step as soon as every client sent (done) after (think), as fast as the "
-        "clients allow (default: real time, one cycle per 100 ms)",
-    )
-    p.add_argument(
-        "--synch-timeout",
-        type=_ranged("--synch-timeout", float, 0.01, 60.0),
-        default=1.25,
-        help="synch mode: seconds to wait for (done) before stepping anyway (default 1.25)",
-    )
-    p.add_argument(
-        "--team-size",
-        type=_ranged("--team-size", int, 1, MAX_PLAYERS),
-        default=3,
-        help="players per team, 1-11 (default 3)",
-    )
-    p.add_argument(
-        "--blue",
-        default="bot",
-        help="who plays blue (side r): 'bot' (the heuristic bot), a checkpoint path (a learned policy), "
-        "'idle' (our agents stand still) or 'sim2d' (a second Sim2D team connects) (default bot)",
-    )
-    p.add_argument("--blue-name", default="MARLadona", help="team name of blue in Sim2D (default MARLadona)")
-    p.add_argument(
-        "--half-time",
-        type=_ranged("--half-time", float, 0.1, 36000.0),
-        default=15.0,
-        help="length of a half in seconds of game time (10 cycles per second; default 15, so a game "
-        "of 2 halves lasts 30 s like our evaluation games)",
-    )
-    p.add_argument(
-        "--halves", type=_ranged("--halves", int, 1, 10), default=2, help="number of halves (default 2)"
-    )
-    p.add_argument(
-        "--fullstate",
-        action="store_true",
-        help="send fullstate (exact global state) to every player with each sense_body",
-    )
-    p.add_argument(
-        "--no-noise",
-        action="store_true",
-        help="no movement, turn and kick noise for Sim2D players (player_rand = kick_rand = 0)",
-    )
-    p.add_argument(
-        "--kick-off-wait",
-        type=_ranged("--kick-off-wait", int, 0, 100000),
-        default=20,
-        help="cycles before the automatic kick-off once every expected player is connected (default 20)",
-    )
-    p.add_argument(
-        "--connect-wait",
-        type=_ranged("--connect-wait", int, 0, 100000),
-        default=300,
-        help="cycles after the first connection before kicking off without a full team (default 300)",
-    )
-    p.add_argument(
-        "--goal-wait",
-        type=_ranged("--goal-wait", int, 0, 10000),
-        default=50,
-        help="cycles after a goal before the next kick-off (default 50)",
-    )
-    p.add_argument(
-        "--game-over-wait",
-        type=_ranged("--game-over-wait", int, 0, 10000),
-        default=10,
-        help="cycles of time_over before the server stops (default 10)",
-    )
-    p.add_argument(
-        "--world",
-        choices=("env", "kinematic"),
-        default="env",
-        help="'env': our JAX environment (default); 'kinematic': pure Python point kinematics without "
-        "contacts, for protocol tests",
-    )
-    p.add_argument(
-        "--length-scale",
-        type=_ranged("--length-scale", float, 1.0, 1000.0),
-        default=bridge.SIM2D_LENGTH_SCALE,
-        help="Sim2D metres per metre of our field (default 19: 105 x 68 m is 5.53 x 3.58 m)",
-    )
-    p.add_argument(
-        "--time-scale",
-        type=_ranged("--time-scale", float, 0.01, 1.0),
-        default=bridge.SIM2D_TIME_SCALE,
-        help="seconds of our game per Sim2D cycle (default 0.1)",
-    )
-    p.add_argument(
-        "--seed", type=_ranged("--seed", int, 0, 2**31 - 1), default=0, help="random seed (default 0)"
-    )
-    p.add_argument("--summary-json", default=None, help="also write the JSON summary to this file")
-    p.add_argument("--verbose", action="store_true", help="log connections, missed cycles and ignored input")
-    return p
+    def server_config(self) -> ServerConfig:
+        g = GameConfig(
+            team_size=self.team_size,
+            half_time_s=self.half_time,
+            halves=self.halves,
+            synch=self.synch,
+            fullstate=self.fullstate,
+            blue=self.blue,
+            blue_name=self.blue_name,
+            goal_wait=self.goal_wait,
+            kick_off_wait=self.kick_off_wait,
+            connect_wait=self.connect_wait,
+            game_over_wait=self.game_over_wait,
+            seed=self.seed,
+        )
+        return ServerConfig(
+            host=self.host,
+            port=self.port,
+            coach_port=self.coach_port,
+            synch=self.synch,
+            synch_timeout=self.synch_timeout,
+            world=self.world,
+            length_scale=self.length_scale,
+            time_scale=self.time_scale,
+            noise=not self.no_noise,
+            capabilities=self.capabilities,
+            verbose=self.verbose,
+            game=g,
+        )
 
 
-def config_from_args(a: argparse.Namespace) -> ServerConfig:
-    g = GameConfig(
-        team_size=a.team_size,
-        half_time_s=a.half_time,
-        halves=a.halves,
-        synch=a.synch,
-        fullstate=a.fullstate,
-        blue=a.blue,
-        blue_name=a.blue_name,
-        goal_wait=a.goal_wait,
-        kick_off_wait=a.kick_off_wait,
-        connect_wait=a.connect_wait,
-        game_over_wait=a.game_over_wait,
-        seed=a.seed,
-    )
-    return ServerConfig(
-        host=a.host,
-        port=a.port,
-        coach_port=a.coach_port,
-        synch=a.synch,
-        synch_timeout=a.synch_timeout,
-        world=a.world,
-        length_scale=a.length_scale,
-        time_scale=a.time_scale,
-        noise=not a.no_noise,
-        verbose=a.verbose,
-        game=g,
-    )
+def _option(field_name: str) -> str:
+    return "--" + field_name.replace("_", "-")
 
 
-def _check_blue(parser: argparse.ArgumentParser, a: argparse.Namespace) -> None:
-    if a.blue in ("bot", "idle", "sim2d"):
-        return
-    if not os.path.exists(a.blue):
-        parser.error(f"--blue={a.blue!r}: no such checkpoint; allowed: bot, idle, sim2d or a checkpoint path")
-    if a.world == "kinematic":
-        parser.error(f"--blue={a.blue!r}: a checkpoint needs --world env")
+def parse_args(argv: list[str] | None = None) -> ServeArgs:
+    """The ``serve-sim2d`` command line (tyro; bad values exit with status 2 and a message naming the option,
+    the value and the allowed range)."""
+    import tyro
+
+    return tyro.cli(
+        tyro.conf.FlagCreatePairsOff[ServeArgs], args=argv, prog="marladona serve-sim2d"
+    )
 
 
 async def serve(cfg: ServerConfig, on_ready=None) -> dict:
@@ -755,12 +730,8 @@ async def serve(cfg: ServerConfig, on_ready=None) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     """``marladona serve-sim2d``: serve one game, print the result line and the JSON summary. Returns 0."""
-    parser = build_parser()
-    a = parser.parse_args(argv)
-    _check_blue(parser, a)
-    if not TEAM_NAME_RE.match(a.blue_name):
-        parser.error(f"--blue-name={a.blue_name!r}: allowed 1-15 characters of [-+_a-zA-Z0-9]")
-    cfg = config_from_args(a)
+    a = parse_args(argv)
+    cfg = a.server_config()
 
     def ready(s: Sim2DServer) -> None:
         print(
