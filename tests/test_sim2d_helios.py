@@ -1,4 +1,6 @@
-"""Real HELIOS players (helios-base on librcsc) play a 3v3 game on our server against our bot.
+"""Real HELIOS players (helios-base on librcsc) play a 3v3 game on our server against our bot, with rcssserver's
+player parameters and with our agents' capabilities (``capabilities="matched"``); librcsc complains about
+nothing either way.
 
 Runs only where ``MARLADONA_HELIOS_DIR`` points at a built helios-base directory holding ``start.sh`` and
 ``sample_player`` (e.g. ``helios-base/build/bin``); skipped otherwise. Optional:
@@ -24,14 +26,16 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-def test_helios_plays_a_full_3v3_game(tmp_path):
+@pytest.mark.parametrize("capabilities", ["native", "matched"])
+def test_helios_plays_a_full_3v3_game(tmp_path, capabilities):
     from marladona.sim2d.evaluate import run_sim2d_games
 
     half = float(os.environ.get("MARLADONA_HELIOS_HALF_TIME", "15"))
     cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS"
     cmd += " -n {team_size}"
     r = run_sim2d_games(
-        cmd, games=1, team_size=3, half_time_s=half, log_dir=str(tmp_path), game_timeout_s=900
+        cmd, games=1, team_size=3, half_time_s=half, log_dir=str(tmp_path), game_timeout_s=900,
+        capabilities=capabilities,
     )
     g = r["per_game"][0]
     log = pathlib.Path(g["client_log"]).read_text(errors="replace")
