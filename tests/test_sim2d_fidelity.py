@@ -23,14 +23,9 @@ RAD2DEG, DEG2RAD = 180.0 / math.pi, math.pi / 180.0
 
 
 def rad2ideg(a: float) -> int:
-    """rcssserver: ``static_cast<int>(normalize_angle(a) * RAD2DEG)``."""
-    if abs(a) > 2 * math.pi:
-        a = math.fmod(a, 2 * math.pi)
-    if a < -math.pi:
-        a += 2 * math.pi
-    if a > math.pi:
-        a -= 2 * math.pi
-    return int(a * RAD2DEG)
+    """rcssserver: ``static_cast<int>(normalize_angle(a) * RAD2DEG)``; normalised to [-pi, pi], both ends
+    kept (``math.remainder`` rounds the tie to even: pi stays pi, -pi stays -pi)."""
+    return int(math.remainder(a, 2 * math.pi) * RAD2DEG)
 
 
 def _fs_me(fs: str, side="l", unum=1) -> list[float]:
