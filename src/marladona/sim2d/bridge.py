@@ -224,6 +224,9 @@ def ball_travel_factor(damping: float, dt: float, substeps: int) -> float:
     return sum(q**i for i in range(1, substeps + 1)) / substeps
 
 
+COLLISION_BOUNCE = -0.1
+"""rcssserver's ``updateCollisionVel``: a colliding body's velocity is multiplied by this."""
+
 CAPABILITIES = ("native", "matched")
 """``native``: rcssserver's player and kick parameters; ``matched``: the Sim2D team's top speed,
 acceleration and kick speed are our agents' (see :func:`matched_capabilities`)."""

@@ -752,7 +752,6 @@ class Game:
             p.collision = tuple(
                 kind for kind, hit in (("ball", p.slot in ball_hit), ("player", p.slot in collided)) if hit
             )
-        for p in self.players.values():
             if p.tackle_cycles > 0:
                 p.tackle_cycles -= 1
             if p.catch_ban > 0:
@@ -844,7 +843,8 @@ class Game:
         for s in ball_hit:
             # rcssserver multiplies a colliding player's velocity by -0.1 (our world pushed the ball)
             p, dx, dy = planned[s]
-            p.b.vx, p.b.vy = -0.1 * dx * self.ptype.player_decay, -0.1 * dy * self.ptype.player_decay
+            k = bridge.COLLISION_BOUNCE * self.ptype.player_decay
+            p.b.vx, p.b.vy = k * dx, k * dy
         return res, frozenset(coll), ball_hit
 
     def _mode_changed(self, before: str) -> None:
