@@ -815,7 +815,8 @@ class Game:
             bvel = bridge.apply_ball_accel((bvx, bvy), tuple(self.ball_accel), self.model)
         # rcssserver's ball collision: after both moved the player overlaps the ball
         reach = self.ptype.player_size + self.model.ball_size
-        bnx, bny = (bx, by) if ref.dead else (bx + (bvel or (bvx, bvy))[0], by + (bvel or (bvx, bvy))[1])
+        bv = bvel or (bvx, bvy)
+        bnx, bny = (bx, by) if ref.dead else (bx + bv[0], by + bv[1])
         ball_hit = frozenset(
             s
             for s, (p, dx, dy) in planned.items()
