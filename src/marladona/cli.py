@@ -1,4 +1,4 @@
-"""``marladona <command>``: train, evaluate, demo, serve-sim2d.
+"""``marladona <command>``: train, evaluate, demo, serve-sim2d, export.
 
 ``marladona train`` and ``marladona evaluate`` are generated from their config dataclasses (tyro), so every
 option is documented in ``--help``; the other commands have their own parsers.
@@ -18,6 +18,7 @@ commands:
   evaluate     play deterministic games of a checkpoint against an adversary
   demo         simulate scripted games and draw one (no training)
   serve-sim2d  serve a game to RoboCup Soccer Simulation 2D clients
+  export       write a checkpoint's actor as an ONNX file (needs marladona[onnx])
 """
 
 
@@ -137,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
         from marladona.sim2d.server import main as serve_main
 
         return serve_main(rest)
+    if command == "export":
+        from marladona.export import main as export_main
+
+        return export_main(rest)
     print(f"marladona: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
     return 2
 
