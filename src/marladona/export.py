@@ -19,15 +19,19 @@ Needs the ``onnx`` extra (``pip install 'marladona[onnx]'``: ``onnx``, ``onnxrun
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import re
 import sys
 from pathlib import Path
 from typing import Any
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 from marladona._extras import require
+from marladona.train.adversary import get_adversary
 
 OPSET = 17
 """ONNX opset of the exported graph (``ReduceMax`` still takes its axes as an attribute there)."""
@@ -230,31 +234,29 @@ def sample_observations(env: Any, env_params: Any, *, team_sizes: list[tuple[int
     """Real actor observations for checking an export: ``games`` games (team sizes cycled from ``team_sizes``,
     so absent neighbours and inactive slots occur), reset and played ``steps`` steps by the heuristic bot on
     both sides; every slot of every step, flattened to one agent axis (an ``AgentObs`` with leading ``[K]``)."""
-    import jax
-    import jax.numpy as jnp
-
-    from marladona.policy.bot import bot_policy
-
+    for pair in team_sizes:
+        if min(pair) < 1 or max(pair) > env.max_team_size:
+            raise ValueError(f"team_sizes entry {pair} is out of range; allowed 1..{env.max_team_size}")
     sizes = jnp.asarray([team_sizes[i % len(team_sizes)] for i in range(games)], jnp.int32)
-    for lo_hi in team_sizes:
-        if min(lo_hi) < 1 or max(lo_hi) > env.max_team_size:
-            raise ValueError(f"team_sizes entry {lo_hi} is out of range; allowed 1..{env.max_team_size}")
+    return _play_bot(jax.random.key(seed), sizes, env_params, env=env, steps=steps)
 
-    @jax.jit
-    def play(key):
-        k_reset, k_run = jax.random.split(key)
-        state, obs = env.reset(jax.random.split(k_reset, games), env_params, team_size=sizes)
 
+@functools.partial(jax.jit, static_argnames=("env", "steps"))
+def _play_bot(key: jax.Array, sizes: jax.Array, env_params: Any, *, env: Any, steps: int) -> Any:
+    games = sizes.shape[0]
+    k_reset, k_run = jax.random.split(key)
+    state, obs = env.reset(jax.random.split(k_reset, games), env_params, team_size=sizes)
+    every = jax.tree.map(lambda x: x[None], obs.actor)
+    if steps:
         def step(carry, k):
             state, obs = carry
-            state, obs, *_ = env.step(jax.random.split(k, games), state, bot_policy(obs.actor), env_params)
+            actions = get_adversary("bot")(k, obs.actor, env_params)
+            state, obs, *_ = env.step(jax.random.split(k, games), state, actions, env_params)
             return (state, obs), obs.actor
 
         _, seen = jax.lax.scan(step, (state, obs), jax.random.split(k_run, steps))
-        every = jax.tree.map(lambda first, rest: jnp.concatenate([first[None], rest]), obs.actor, seen)
-        return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[3:]), every)
-
-    return play(jax.random.key(seed))
+        every = jax.tree.map(lambda first, rest: jnp.concatenate([first, rest]), every, seen)
+    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[3:]), every)
 
 
 def onnx_inputs(obs: Any) -> dict[str, np.ndarray]:
@@ -265,19 +267,22 @@ def onnx_inputs(obs: Any) -> dict[str, np.ndarray]:
     return feed
 
 
+@functools.partial(jax.jit, static_argnames=("network",))
+def _distribution(network: Any, params: dict[str, Any], obs: Any) -> Any:
+    return network.distribution(params, obs)
+
+
 def compare(model_bytes: bytes, network: Any, params: dict[str, Any], obs: Any) -> dict[str, Any]:
     """Run the exported model with ``onnxruntime`` on ``obs`` (``AgentObs [K, ...]``) and compare every output
     with the JAX policy. Returns ``{"max_abs_diff", "inputs", "outputs", "agents", "absent_neighbours"}``:
     ``max_abs_diff`` of the action, the input shapes, and per output its shape, largest absolute difference and
     largest difference relative to ``max(|JAX value|, 1)`` (the Beta concentrations can be large)."""
     ort = require("onnxruntime", "onnx", "Checking an ONNX export")
-    import jax
-
     session = ort.InferenceSession(model_bytes, providers=["CPUExecutionProvider"])
     feed = onnx_inputs(obs)
     names = [o.name for o in session.get_outputs()]
     got = dict(zip(names, session.run(names, feed), strict=True))
-    dist = jax.jit(network.distribution)(params, obs)
+    dist = _distribution(network, params, obs)
     want = {"action": np.asarray(dist.mean()), "alpha": np.asarray(dist.alpha), "beta": np.asarray(dist.beta)}
     outputs = {}
     for n in names:
