@@ -238,6 +238,8 @@ def sample_observations(env: Any, env_params: Any, *, team_sizes: list[tuple[int
         if min(pair) < 1 or max(pair) > env.max_team_size:
             raise ValueError(f"team_sizes entry {pair} is out of range; allowed 1..{env.max_team_size}")
     sizes = jnp.asarray([team_sizes[i % len(team_sizes)] for i in range(games)], jnp.int32)
+    # Games that end keep running without a reset: the same observations, and a much smaller program.
+    env = type(env)(dataclasses.replace(env.config, auto_reset=False))
     return _play_bot(jax.random.key(seed), sizes, env_params, env=env, steps=steps)
 
 
