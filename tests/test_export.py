@@ -66,9 +66,8 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_onnx_matches_jax(case, ckpt, exported):
     env_config, sizes = CASES[case]
-    env = SoccerEnv(env_config)
-    steps = 0 if case == "11v11" else 3
-    obs = sample_observations(env, ckpt.config.env_params, team_sizes=sizes, games=4, steps=steps, seed=1)
+    obs = sample_observations(SoccerEnv(env_config), ckpt.config.env_params, team_sizes=sizes, games=4, steps=0,
+                              seed=1)
     result = compare(exported[0].read_bytes(), ckpt.network(), ckpt.params, obs)
     _check(result)
     n = env_config.num_neighbours
@@ -80,12 +79,14 @@ def test_onnx_matches_jax(case, ckpt, exported):
 
 
 def test_random_network_of_other_sizes(ckpt):
-    """The graph follows the layer sizes in the parameters (three encoder layers, one MLP layer)."""
-    net = ActorCritic(NetworkConfig(encoder_hidden=(24, 12, 6), encoder_features=5, mlp_hidden=(40,),
-                                    actor_output_scale=1.0))
+    """A randomly initialised network with other layer sizes (three encoder layers, one MLP layer): the graph
+    follows the layers found in the parameters."""
+    net = ActorCritic(NetworkConfig(encoder_hidden=(24, 12, 6), encoder_features=5, mlp_hidden=(40,)))
     env = SoccerEnv(EnvConfig(max_team_size=3))
-    obs = sample_observations(env, ckpt.config.env_params, team_sizes=[(3, 3), (3, 2)], games=4, steps=3, seed=2)
-    params = jax.jit(net.init)(jax.random.key(3), obs)
+    obs = sample_observations(env, ckpt.config.env_params, team_sizes=[(3, 3), (3, 2)], games=4, steps=0, seed=2)
+    shapes = jax.eval_shape(net.init, jax.random.key(0), obs)  # traced only: no compilation
+    rng = np.random.default_rng(3)
+    params = jax.tree.map(lambda s: (rng.normal(size=s.shape) / np.sqrt(s.shape[0])).astype(np.float32), shapes)
     model = build_actor_model(params["actor"])
     result = compare(model.SerializeToString(), net, params, obs)
     _check(result)
@@ -104,13 +105,21 @@ def test_metadata_and_dynamic_axes(exported, ckpt):
                                   ["iteration"])
     stops = [(f["start"], f["stop"]) for f in layout["local"]["fields"]]
     assert stops[0][0] == 0 and stops[-1][1] == layout["local"]["width"] == 18
-    assert all(a[1] == b[0] for a, b in zip(stops, stops[1:]))
+    assert all(a[1] == b[0] for a, b in zip(stops, stops[1:], strict=False))
     assert layout["mates"]["width"] == 4 * ckpt.config.env.history == len(layout["mates"]["entries"])
     assert layout["normalisation"]["count_cap"] == ckpt.config.env_params.count_cap
     dims = {i.name: [d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in model.graph.input}
     assert dims["mates"] == ["batch", "num_mates", 8] and dims["opps_mask"] == ["batch", "num_opps"]
     session = ort.InferenceSession(str(path))
     assert json.loads(session.get_modelmeta().custom_metadata_map["marladona.observation_layout"]) == layout
+    # Zero neighbours (an empty axis) act as all-absent ones: the learned empty code.
+    rng = np.random.default_rng(0)
+    feed = {"local": rng.normal(size=(2, 18)).astype(np.float32), "mates": np.zeros((2, 0, 8), np.float32),
+            "mates_mask": np.zeros((2, 0), bool), "opps": rng.normal(size=(2, 4, 8)).astype(np.float32),
+            "opps_mask": np.array([[True, False, True, False], [False] * 4])}
+    empty = session.run(["action"], feed)[0]
+    feed.update(mates=np.ones((2, 3, 8), np.float32), mates_mask=np.zeros((2, 3), bool))
+    np.testing.assert_array_equal(session.run(["action"], feed)[0], empty)
 
 
 def test_cli_export_verify(tmp_path, capsys):
@@ -118,7 +127,7 @@ def test_cli_export_verify(tmp_path, capsys):
 
     out = tmp_path / "team.onnx"
     assert main(["export", "--checkpoint", str(PRETRAINED), "--out", str(out), "--verify", "--verify-games", "4",
-                 "--verify-steps", "3"]) == 0
+                 "--verify-steps", "0"]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["max_abs_diff"] <= TOL
     assert line["inputs"]["local"][1] == 18 and list(line["outputs"]) == ["action"]

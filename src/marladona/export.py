@@ -131,8 +131,8 @@ def _encoder(g: _Graph, p: dict[str, Any], hint: str, neighbours: str, mask: str
     present = g.op("Unsqueeze", mask, g.const("axis2", [2], np.int64))
     lowest = g.const("float_min", np.finfo(np.float32).min)
     pooled = g.op("ReduceMax", g.op("Where", present, code, lowest), axes=[1], keepdims=0)
-    any_present = g.op("Greater", g.op("ReduceMax", g.op("Cast", mask, to=1), axes=[1], keepdims=1),
-                       g.const("zero", 0.0))
+    as_float = g.op("Cast", mask, to=g.onnx.TensorProto.FLOAT)
+    any_present = g.op("Greater", g.op("ReduceMax", as_float, axes=[1], keepdims=1), g.const("zero", 0.0))
     return g.op("Where", any_present, pooled, g.const(f"{hint}.empty_code", p["empty_code"]))
 
 
