@@ -101,8 +101,9 @@ def test_metadata_and_dynamic_axes(exported, ckpt):
     meta = {p.key: p.value for p in model.metadata_props}
     layout = json.loads(meta["marladona.observation_layout"])
     assert layout == observation_layout(ckpt.config.env, ckpt.config.env_params)
-    assert meta == model_metadata(ckpt.config, iteration=json.loads((PRETRAINED / "checkpoint.json").read_text())
-                                  ["iteration"])
+    iteration = json.loads((PRETRAINED / "checkpoint.json").read_text())["iteration"]
+    assert meta == model_metadata(ckpt.config, beta_params=True, iteration=iteration)
+    assert set(json.loads(meta["marladona.outputs"])) == {"action", "alpha", "beta"}
     stops = [(f["start"], f["stop"]) for f in layout["local"]["fields"]]
     assert stops[0][0] == 0 and stops[-1][1] == layout["local"]["width"] == 18
     assert all(a[1] == b[0] for a, b in zip(stops, stops[1:], strict=False))

@@ -192,22 +192,25 @@ def _to_numpy(tree: Any) -> Any:
     return np.asarray(tree, np.float32)
 
 
-def model_metadata(config: Any, *, iteration: int | None = None) -> dict[str, str]:
+def model_metadata(config: Any, *, beta_params: bool = False, iteration: int | None = None) -> dict[str, str]:
     """``metadata_props`` of an exported actor: the observation layout, the input / output contract and the
     network and environment settings it was trained with (values are JSON strings)."""
+    from marladona.env.state import LOCAL_OBS_DIM
     from marladona.train.config import config_to_dict
 
     saved = config_to_dict(config)
+    feat = 4 * config.env.history
+    outputs = {"action": "[batch, 5] deterministic action in [-1, 1]: the Beta mean 2 alpha / (alpha + beta) - 1"}
+    if beta_params:
+        outputs.update(alpha="[batch, 5] Beta concentration alpha (>= 1)", beta="[batch, 5] Beta concentration "
+                       "beta (>= 1)")
     meta = {
         "marladona.observation_layout": json.dumps(observation_layout(config.env, config.env_params)),
         "marladona.inputs": json.dumps({
-            "local": "[batch, 18] float32", "mates": "[batch, num_mates, 4H] float32",
-            "mates_mask": "[batch, num_mates] bool", "opps": "[batch, num_opps, 4H] float32",
+            "local": f"[batch, {LOCAL_OBS_DIM}] float32", "mates": f"[batch, num_mates, {feat}] float32",
+            "mates_mask": "[batch, num_mates] bool", "opps": f"[batch, num_opps, {feat}] float32",
             "opps_mask": "[batch, num_opps] bool", "batch": "one row per agent, each in its own team frame"}),
-        "marladona.outputs": json.dumps({
-            "action": "[batch, 5] deterministic action in [-1, 1]: the Beta mean 2 alpha / (alpha + beta) - 1",
-            "alpha": "[batch, 5] Beta concentration (with --beta-params)",
-            "beta": "[batch, 5] Beta concentration (with --beta-params)"}),
+        "marladona.outputs": json.dumps(outputs),
         "marladona.network": json.dumps(saved.get("network")),
         "marladona.env_config": json.dumps(saved.get("env")),
     }
@@ -223,7 +226,8 @@ def export_checkpoint(checkpoint: str | Path, out: str | Path, *, beta_params: b
 
     params, config = load_checkpoint(checkpoint)
     model = build_actor_model(params["actor"], beta_params=beta_params,
-                              metadata=model_metadata(config, iteration=read_meta(checkpoint).get("iteration")))
+                              metadata=model_metadata(config, beta_params=beta_params,
+                                                       iteration=read_meta(checkpoint).get("iteration")))
     atomic_write_bytes(out, model.SerializeToString())
     return model
 
