@@ -90,10 +90,19 @@ def render_game(path: str | os.PathLike, poses: Sequence[np.ndarray], balls: Seq
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    path = os.fspath(path)
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    tmp = path + ".tmp.png"
-    fig.savefig(tmp)
+    return save_figure(fig, [path])[0]
+
+
+def save_figure(fig, paths: Sequence[str | os.PathLike], dpi: int | None = None) -> list[str]:
+    """Write ``fig`` to each path (the format from its suffix), atomically, then close it; returns the paths."""
+    out = []
+    for path in paths:
+        path = os.fspath(path)
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+        root, ext = os.path.splitext(path)
+        tmp = f"{root}.tmp{ext}"
+        fig.savefig(tmp, dpi=dpi)
+        os.replace(tmp, path)
+        out.append(path)
     plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return out

@@ -1,0 +1,158 @@
+"""``marladona evaluate``: scenarios x opponents at one team size, written as ``results.json``, ``results.md`` and
+the paper's Fig. 7 (``figure.png``, ``figure.svg``: rows of metrics, columns of scenarios, one bar colour per
+opponent, 95 % intervals as error bars).
+
+Sim2D games start from the Sim2D kick-off (the ball at the centre spot) and are played through
+:func:`marladona.sim2d.evaluate.run_sim2d_games`; they fill the ``equal`` column only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from marladona.evaluate.games import Opponent, play_games
+from marladona.evaluate.metrics import Estimate, GameResults, outcome_counts, summarize
+from marladona.evaluate.scenarios import PlayConfig, Scenario
+
+FIGURE_ROWS = (
+    ("win", "Win (%)", 100.0), ("draw", "Draw (%)", 100.0), ("loss", "Loss (%)", 100.0),
+    ("ownership", "Ball ownership (%)", 100.0), ("passes", "Passes", 1.0),
+    ("ownership_losses", "Ownership losses", 1.0), ("goals_for", "Goals", 1.0),
+    ("duration_s", "Game duration (s)", 1.0),
+)
+"""Fig. 7's rows: (metric, label, factor from the stored value)."""
+COLOURS = ("#1f5fbf", "#e08a1e", "#3a9b3a", "#c8282d", "#7b4fb0", "#555555")
+"""Bar colour of each opponent, in the order given."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Cell:
+    """The games of one scenario against one opponent."""
+
+    scenario: str
+    opponent: str
+    results: GameResults
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"scenario": self.scenario, "opponent": self.opponent, **outcome_counts(self.results),
+                "metrics": {k: v.as_dict() for k, v in summarize(self.results).items()}}
+
+
+def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int) -> GameResults:
+    """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, as :class:`GameResults`."""
+    from marladona.sim2d.evaluate import run_sim2d_games
+
+    out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed)
+    return GameResults.from_sim2d(out["per_game"])
+
+
+def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Sequence[Opponent], *,
+                   team_size: int | None = None, games: int = 100, seed: int = 0, field_level: int | None = None,
+                   sim2d_team_cmd: str = "", play: PlayConfig = PlayConfig(),
+                   progress: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Play every (scenario, opponent) cell and return the ``results.json`` content (every number)."""
+    from marladona.train.checkpoint import load_checkpoint
+
+    params, config = load_checkpoint(checkpoint)
+    size = config.env.max_team_size if team_size is None else team_size
+    cells: list[Cell] = []
+    for opp in opponents:
+        for scen in scenarios:
+            if progress is not None:
+                progress(f"{scen.name} vs {opp.name}")
+            if opp.kind == "sim2d":
+                if scen.name != "equal":
+                    continue
+                if not sim2d_team_cmd.strip():
+                    raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
+                res = sim2d_results(checkpoint, sim2d_team_cmd, games, size, seed)
+            else:
+                res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
+                                 team_size=size, scenario=scen, play=play)
+            cells.append(Cell(scen.name, opp.name, res))
+    return {
+        "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
+        "field_level": field_level, "scenarios": [s.name for s in scenarios],
+        "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
+        "opponents": [o.name for o in opponents], "cells": [c.as_dict() for c in cells],
+    }
+
+
+def _fmt(e: dict[str, float], factor: float, digits: int) -> str:
+    return f"{e['mean'] * factor:.{digits}f} [{e['low'] * factor:.{digits}f}, {e['high'] * factor:.{digits}f}]"
+
+
+def markdown_table(report: dict[str, Any]) -> str:
+    """One row per cell: games, W / D / L (%), ownership (%), passes, losses, goals, duration (95 % CI)."""
+    head = ("| scenario | opponent | games | win % | draw % | loss % | ownership % | passes | ownership losses "
+            "| goals for | goals against | duration (s) |")
+    lines = [head, "|" + "---|" * (head.count("|") - 1)]
+    for c in report["cells"]:
+        m = c["metrics"]
+        lines.append(" | ".join([
+            f"| {c['scenario']}", c["opponent"], str(c["games"]), _fmt(m["win"], 100, 0), _fmt(m["draw"], 100, 0),
+            _fmt(m["loss"], 100, 0), _fmt(m["ownership"], 100, 0), _fmt(m["passes"], 1, 2),
+            _fmt(m["ownership_losses"], 1, 2), _fmt(m["goals_for"], 1, 2), _fmt(m["goals_against"], 1, 2),
+            _fmt(m["duration_s"], 1, 1)]) + " |")
+    return (f"Checkpoint `{report['checkpoint']}`, {report['team_size']}v{report['team_size']}, "
+            f"{report['games']} games per cell, seed {report['seed']}; means with 95 % confidence intervals.\n\n"
+            + "\n".join(lines) + "\n")
+
+
+def draw_figure(report: dict[str, Any], paths: Sequence[str | os.PathLike]) -> list[str]:
+    """The paper's Fig. 7 from a report: metric rows, scenario columns, one bar colour per opponent."""
+    from marladona.viz.topdown import plt, save_figure
+
+    scenarios, opponents = report["scenarios"], report["opponents"]
+    by_key = {(c["scenario"], c["opponent"]): c["metrics"] for c in report["cells"]}
+    rows = len(FIGURE_ROWS)
+    fig, axes = plt.subplots(rows, len(scenarios), figsize=(2.6 * len(scenarios) + 1.2, 1.35 * rows + 0.8),
+                             squeeze=False, sharey="row")
+    width = 0.8 / max(1, len(opponents))
+    for j, scen in enumerate(scenarios):
+        for i, (metric, label, factor) in enumerate(FIGURE_ROWS):
+            ax = axes[i, j]
+            for k, opp in enumerate(opponents):
+                m = by_key.get((scen, opp))
+                if m is None:
+                    continue
+                e = Estimate(**m[metric])
+                err = np.array([[e.mean - e.low], [e.high - e.mean]]) * factor
+                ax.bar(k * width, e.mean * factor, width * 0.9, yerr=err, capsize=2,
+                       color=COLOURS[k % len(COLOURS)], label=opp, error_kw={"linewidth": 0.8})
+            ax.set_xticks([])
+            ax.tick_params(labelsize=7)
+            ax.grid(axis="y", linewidth=0.3, alpha=0.6)
+            if j == 0:
+                ax.set_ylabel(label, fontsize=7)
+            if i == 0:
+                ax.set_title(scen, fontsize=9)
+    handles = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k % len(COLOURS)]) for k in range(len(opponents))]
+    fig.legend(handles, opponents, loc="lower center", ncol=len(opponents), fontsize=8, frameon=False)
+    fig.suptitle(f"{report['team_size']}v{report['team_size']}, {report['games']} games per cell", fontsize=9)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    return save_figure(fig, paths)
+
+
+def write_report(report: dict[str, Any], out_dir: str | os.PathLike) -> dict[str, str]:
+    """``results.json``, ``results.md``, ``figure.png`` and ``figure.svg`` in ``out_dir``; returns the paths."""
+    from marladona.train.checkpoint import atomic_write_bytes, atomic_write_json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(out / "results.json", report)
+    atomic_write_bytes(out / "results.md", markdown_table(report).encode())
+    png, svg = draw_figure(report, [out / "figure.png", out / "figure.svg"])
+    return {"json": str(out / "results.json"), "md": str(out / "results.md"), "png": png, "svg": svg}
+
+
+def load_report(path: str | os.PathLike) -> dict[str, Any]:
+    with open(path) as f:
+        return json.load(f)
