@@ -92,23 +92,32 @@ class GameResults:
                 "passes": f(self.passes[:, 0]), "ownership_losses": f(self.ownership_losses[:, 0])}
 
 
-def possession_counts(owner_team: Sequence[int], owner_slot: Sequence[int]) -> dict[str, np.ndarray]:
-    """Ownership steps, passes and ownership losses per team from a game's per-step owner (team ``0``/``1`` or
-    ``-1`` for nobody; agent slot or ``-1``), counted as the env's referee does: a pass when the ball goes from
-    one agent to a teammate (with nobody owning it in between or not), a loss when it goes to the other team."""
-    owned = np.zeros(2, np.int64)
-    passes = np.zeros(2, np.int64)
-    losses = np.zeros(2, np.int64)
+def possession_events(owner_team: Sequence[int], owner_slot: Sequence[int]) -> list[tuple[int, str, int]]:
+    """``(step, "pass" | "ownership_loss", team)`` events of a game's per-step owner (team ``0``/``1`` or ``-1``
+    for nobody; agent slot or ``-1``), as the env's referee counts them: a pass when the ball goes from one agent
+    to a teammate (whether or not nobody owned it in between), a loss (counted for the team that lost it) when it
+    goes to the other team."""
+    events = []
     last_team, last_slot = -1, -1
-    for team, slot in zip(owner_team, owner_slot, strict=True):
+    for t, (team, slot) in enumerate(zip(owner_team, owner_slot, strict=True)):
         if team < 0:
             continue
-        owned[team] += 1
         if last_team == team and last_slot != slot:
-            passes[team] += 1
+            events.append((t, "pass", int(team)))
         elif last_team >= 0 and last_team != team:
-            losses[last_team] += 1
-        last_team, last_slot = team, slot
+            events.append((t, "ownership_loss", int(last_team)))
+        last_team, last_slot = int(team), int(slot)
+    return events
+
+
+def possession_counts(owner_team: Sequence[int], owner_slot: Sequence[int]) -> dict[str, np.ndarray]:
+    """Ownership steps, passes and ownership losses ``[2]`` per team of a game's per-step owner
+    (:func:`possession_events`)."""
+    owned = np.array([sum(1 for t in owner_team if t == k) for k in (0, 1)], np.int64)
+    passes = np.zeros(2, np.int64)
+    losses = np.zeros(2, np.int64)
+    for _, kind, team in possession_events(owner_team, owner_slot):
+        (passes if kind == "pass" else losses)[team] += 1
     return {"owned_steps": owned, "passes": passes, "ownership_losses": losses}
 
 

@@ -1,0 +1,108 @@
+"""rcssserver game logs (``.rcg``, version 5, text) of our games, at Sim2D scale, and a small reader.
+
+:func:`write_rcg` turns a replay (:mod:`marladona.viz.replay`, from an env game or any recorded game) into
+the log rcssserver writes, so that the league's own viewers (rcssmonitor, soccerwindow2) replay it. Positions
+and directions map to Sim2D as our bridge does (:class:`marladona.sim2d.bridge.Scales`: a point reflection
+and 19 Sim2D metres per metre); our blue team is side ``r``, red side ``l``, as in our Sim2D games. One of our
+control steps is one Sim2D cycle. The log holds the header ``ULG5``, a ``server_param`` line with the scaled
+goal width and body sizes, the play mode and team lines, and one ``show`` line per cycle::
+
+    (show T (pm 2) (tm RED BLUE sl sr) ((b) x y vx vy) ((l 1) 0 0x1 x y vx vy body neck (v h 90)
+     (s 8000 1 1 130600) (c 0 0 0 0 0 0 0 0 0 0 0)) ...)
+
+:func:`read_rcg` reads the ``show`` lines back (positions, directions, scores).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from typing import Any
+
+import numpy as np
+
+from marladona.sim2d.bridge import Scales
+
+PLAY_ON = 2
+"""rcssserver's play-mode id of ``play_on``."""
+_SHOW_RE = re.compile(r"^\(show (\d+) \(pm (\d+)\) \(tm (\S+) (\S+) (\d+) (\d+)\) \(\(b\) (\S+) (\S+) (\S+) (\S+)\)")
+_PLAYER_RE = re.compile(r"\(\((l|r) (\d+)\) \d+ \S+ (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
+
+
+def _name(text: str) -> str:
+    name = re.sub(r"[^A-Za-z0-9_-]", "_", text)[:15]
+    return name or "null"
+
+
+def write_rcg(path: str | os.PathLike, replay: dict[str, Any], scales: Scales = Scales()) -> str:
+    """Write ``replay`` as an rcssserver version-5 game log; returns the path."""
+    from marladona.train.checkpoint import atomic_write_bytes
+    from marladona.viz.replay import check_replay
+
+    check_replay(replay)
+    nb, nr = replay["team_size"]
+    pose = np.asarray(replay["pose"], np.float64)
+    ball = np.asarray(replay["ball"], np.float64)
+    score = np.asarray(replay["score"], int)
+    step_s = scales.cycle_s
+    vel = np.zeros_like(pose[..., :2])  # displacement per cycle (m)
+    vel[1:] = pose[1:, :, :2] - pose[:-1, :, :2]
+    bvel = np.zeros_like(ball)
+    bvel[1:] = ball[1:] - ball[:-1]
+    blue, red = _name(replay["teams"]["blue"]), _name(replay["teams"]["red"])
+    f = replay["field"]
+    lines = ["ULG5",
+             f"(server_param (goal_width {2 * f['half_goal_width'] * scales.length:.4f})"
+             f"(ball_size {replay['ball_radius'] * scales.length:.4f})"
+             f"(player_size {replay['agent_radius'] * scales.length:.4f})"
+             f"(simulator_step {round(step_s * 1000)})(half_time {math.ceil(replay['frames'] * step_s)}))",
+             "(playmode 0 before_kick_off)", f"(team 0 {red} {blue} 0 0)", "(playmode 1 play_on)"]
+
+    def q(v: float) -> str:
+        return f"{v:.4f}"
+
+    for t in range(replay["frames"]):
+        bx, by = scales.pos_to_sim(*ball[t])
+        bvx, bvy = scales.pos_to_sim(*bvel[t])
+        parts = [f"(show {t + 1} (pm {PLAY_ON}) (tm {red} {blue} {score[t, 1]} {score[t, 0]})",
+                 f"((b) {q(bx)} {q(by)} {q(bvx)} {q(bvy)})"]
+        for side, unums in (("l", range(nb, nb + nr)), ("r", range(nb))):
+            for k, i in enumerate(unums):
+                x, y = scales.pos_to_sim(pose[t, i, 0], pose[t, i, 1])
+                vx, vy = scales.pos_to_sim(*vel[t, i])
+                body = scales.yaw_to_sim(pose[t, i, 2])
+                parts.append(f"(({side} {k + 1}) 0 0x1 {q(x)} {q(y)} {q(vx)} {q(vy)} {body:.3f} 0.000 (v h 90)"
+                             f" (s 8000 1 1 130600) (c 0 0 0 0 0 0 0 0 0 0 0))")
+        lines.append(" ".join(parts) + ")")
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+    return os.fspath(path)
+
+
+def read_rcg(path: str | os.PathLike, scales: Scales | None = None) -> dict[str, Any]:
+    """The ``show`` lines of a version-5 log: ``{"time" [T], "ball" [T, 2], "players": {("l"|"r", unum):
+    [T, 3] (x, y, body direction)}, "score" [T, 2] (l, r), "teams" (l, r)}``, in Sim2D coordinates; with
+    ``scales``, in our world frame instead (positions and yaw mapped back, radians)."""
+    with open(path) as f:
+        header = f.readline().strip()
+        if header not in ("ULG5", "ULG6"):
+            raise ValueError(f"{path}: header {header!r} is not an rcg version 5 or 6 text log")
+        times, balls, scores, teams = [], [], [], None
+        players: dict[tuple[str, int], list[tuple[float, float, float]]] = {}
+        for line in f:
+            m = _SHOW_RE.match(line)
+            if not m:
+                continue
+            times.append(int(m.group(1)))
+            teams = (m.group(3), m.group(4))
+            scores.append((int(m.group(5)), int(m.group(6))))
+            bx, by = float(m.group(7)), float(m.group(8))
+            balls.append(scales.pos_to_ours(bx, by) if scales else (bx, by))
+            for pm in _PLAYER_RE.finditer(line):
+                x, y, body = float(pm.group(3)), float(pm.group(4)), float(pm.group(7))
+                if scales:
+                    x, y = scales.pos_to_ours(x, y)
+                    body = scales.yaw_to_ours(body)
+                players.setdefault((pm.group(1), int(pm.group(2))), []).append((x, y, body))
+    return {"time": np.array(times), "ball": np.array(balls), "score": np.array(scores), "teams": teams,
+            "players": {k: np.array(v) for k, v in players.items()}}
