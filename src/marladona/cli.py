@@ -1,4 +1,4 @@
-"""``marladona <command>``: train, evaluate, demo, serve-sim2d.
+"""``marladona <command>``: train, evaluate, render, value-map, league, demo, serve-sim2d.
 
 ``marladona train`` and ``marladona evaluate`` are generated from their config dataclasses (tyro), so every
 option is documented in ``--help``; the other commands have their own parsers.
@@ -15,7 +15,10 @@ USAGE = """usage: marladona <command> [options]
 
 commands:
   train        train the blue team with PPO (marladona train --help)
-  evaluate     play deterministic games of a checkpoint against an adversary
+  evaluate     play deterministic games of a checkpoint: scenarios x adversaries, table and figure
+  render       draw one game of a checkpoint: trajectories, frames, GIF/MP4, replay viewer, rcg log
+  value-map    heat maps of the critic's value over the ball's and an agent's position
+  league       ratings of checkpoints, the bot and a Sim2D team from round-robin games
   demo         simulate scripted games and draw one (no training)
   serve-sim2d  serve a game to RoboCup Soccer Simulation 2D clients
 """
@@ -23,30 +26,39 @@ commands:
 
 @dataclasses.dataclass(frozen=True)
 class EvaluateArgs:
-    """Play deterministic games of a trained checkpoint (blue) against an adversary (red)."""
+    """Play deterministic games of a trained checkpoint (blue) in scenarios against adversaries (red)."""
 
     checkpoint: str
     """Checkpoint directory, or a run directory (its newest checkpoint)."""
-    opponent: Literal["bot", "static", "sim2d"] = "bot"
-    """Red team: the heuristic bot, a static team, or an external Sim2D team (needs --sim2d-team-cmd)."""
+    scenarios: str = "equal"
+    """Comma-separated scenarios (ball spawn): offensive (deep in blue's half), equal (centre), defensive (deep in
+    red's half), or all."""
+    opponents: str = "bot"
+    """Comma-separated red teams: bot, static, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; plays
+    the equal scenario from the Sim2D kick-off) or checkpoint directories."""
     games: int = 100
-    """Number of games."""
+    """Games per scenario and opponent."""
     seed: int = 0
     """Seed of the start positions (and of the Sim2D games)."""
     field_level: int | None = None
     """Field level (default: the highest level of the training configuration)."""
     team_size: int | None = None
-    """Players per team (default: the trained maximum team size)."""
+    """Players per team, 1..11 (default: the trained maximum team size)."""
     sim2d_team_cmd: str = ""
-    """--opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
+    """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
+    out: str = ""
+    """Directory for results.json, results.md, figure.png and figure.svg (empty: write nothing)."""
     json: bool = False
-    """Print one JSON line {"games": N, "win": ..., "draw": ..., "loss": ...} instead of the table."""
+    """Print one JSON line {"games": N, "win": ..., "draw": ..., "loss": ..., "cells": [...]} (totals over the
+    cells, then each cell) instead of the table."""
 
     def __post_init__(self) -> None:
         if self.games < 1:
             raise ValueError(f"EvaluateArgs.games={self.games} is out of range; allowed >= 1")
-        if self.opponent == "sim2d" and not self.sim2d_team_cmd.strip():
-            raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; --opponent sim2d needs --sim2d-team-cmd")
+        if self.team_size is not None and not 1 <= self.team_size <= 11:
+            raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
+        if "sim2d" in self.opponents.split(",") and not self.sim2d_team_cmd.strip():
+            raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
 
 
 def _train(argv: list[str]) -> int:
@@ -92,31 +104,152 @@ def _option_value(argv: list[str], name: str) -> str | None:
 
 def _evaluate(argv: list[str]) -> int:
     import tyro
+    from rich.progress import Progress
+
+    from marladona.evaluate.games import parse_opponents
+    from marladona.evaluate.report import markdown_table, run_evaluation, write_report
+    from marladona.evaluate.scenarios import parse_scenarios
 
     args = tyro.cli(EvaluateArgs, args=argv, prog="marladona evaluate")
-    if args.opponent == "sim2d":
-        from marladona.sim2d.evaluate import run_sim2d_games
+    scenarios, opponents = parse_scenarios(args.scenarios), parse_opponents(args.opponents)
+    with Progress(transient=True, disable=args.json) as bar:
+        task = bar.add_task("evaluating", total=len(scenarios) * len(opponents))
 
-        result = run_sim2d_games(args.sim2d_team_cmd, args.games, blue=args.checkpoint,
-                                 team_size=args.team_size or 3, seed=args.seed)
-    else:
-        from marladona.evaluate.games import evaluate_policy
-        from marladona.train.checkpoint import load_checkpoint
+        started = [0]
 
-        params, config = load_checkpoint(args.checkpoint)
-        result = evaluate_policy(params, config, opponent=args.opponent, games=args.games, seed=args.seed,
-                                 field_level=args.field_level, team_size=args.team_size)
+        def progress(label: str) -> None:  # called when a cell starts
+            bar.update(task, description=label, completed=started[0])
+            started[0] += 1
+
+        report = run_evaluation(args.checkpoint, scenarios, opponents, team_size=args.team_size, games=args.games,
+                                seed=args.seed, field_level=args.field_level, sim2d_team_cmd=args.sim2d_team_cmd,
+                                progress=progress)
+    if args.out:
+        files = write_report(report, args.out)
     if args.json:
-        line = {k: result[k] for k in ("games", "win", "draw", "loss")}
-        line.update({k: v for k, v in result.items() if k not in line and k != "per_game"})
+        cells = report["cells"]
+        line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
+        line.update(team_size=report["team_size"], seed=report["seed"], cells=cells)
         print(json.dumps(line))
     else:
-        n = result["games"]
-        print(f"{n} games vs {args.opponent}: win {result['win']} ({100 * result['win'] / n:.1f} %), "
-              f"draw {result['draw']} ({100 * result['draw'] / n:.1f} %), "
-              f"loss {result['loss']} ({100 * result['loss'] / n:.1f} %); "
-              f"goals {result['goals_for']}:{result['goals_against']}")
+        print(markdown_table(report), end="")
+        if args.out:
+            print(f"wrote {', '.join(files.values())}")
     return 0
+
+
+def _render(argv: list[str]) -> int:
+    import tyro
+
+    from marladona.viz.render import render_checkpoint
+
+    args = tyro.cli(RenderArgs, args=argv, prog="marladona render")
+    out = render_checkpoint(args.checkpoint, args.out, opponent=args.opponent, team_size=args.team_size,
+                            seed=args.seed, scenario=args.scenario, gif_stride=args.gif_stride)
+    print(json.dumps(out))
+    return 0
+
+
+def _value_map(argv: list[str]) -> int:
+    import tyro
+
+    from marladona.viz.render import value_maps
+
+    args = tyro.cli(ValueMapArgs, args=argv, prog="marladona value-map")
+    print(json.dumps(value_maps(args.checkpoint, args.out, opponent=args.opponent, team_size=args.team_size,
+                                seed=args.seed, scenario=args.scenario, time_s=args.time_s, agent=args.agent,
+                                resolution=args.resolution)))
+    return 0
+
+
+def _league(argv: list[str]) -> int:
+    import tyro
+
+    from marladona.evaluate.league import format_table, load_league, play_round, save_league
+
+    args = tyro.cli(LeagueArgs, args=argv, prog="marladona league")
+    league = load_league(args.file)
+    names = [n.strip() for n in args.participants.split(",") if n.strip()]
+    if names:
+        play_round(league, names, games=args.games, team_size=args.team_size, sim2d_team_cmd=args.sim2d_team_cmd,
+                   progress=lambda label: print(f"playing {label}", file=sys.stderr))
+        save_league(args.file, league)
+    print(format_table(league), end="")
+    return 0
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderArgs:
+    """Play one game of a checkpoint and write its trajectory figure, frames, GIF/MP4, replay (with its browser
+    viewer) and rcssserver log."""
+
+    checkpoint: str
+    """Checkpoint directory, or a run directory (its newest checkpoint)."""
+    out: str
+    """Output directory."""
+    opponent: str = "bot"
+    """Red team: bot, static, self or a checkpoint directory."""
+    team_size: int | None = None
+    """Players per team, 1..11 (default: the trained maximum team size)."""
+    scenario: Literal["offensive", "equal", "defensive"] = "equal"
+    """Where the ball spawns."""
+    seed: int = 0
+    """Seed of the start positions."""
+    gif_stride: int = 2
+    """The GIF and MP4 show every n-th control step."""
+
+    def __post_init__(self) -> None:
+        if self.gif_stride < 1:
+            raise ValueError(f"RenderArgs.gif_stride={self.gif_stride} is out of range; allowed >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class ValueMapArgs:
+    """The critic's value as heat maps over the ball's and over one agent's position (80 x 80 grid)."""
+
+    checkpoint: str
+    """Checkpoint directory, or a run directory (its newest checkpoint)."""
+    out: str
+    """Output directory (value_ball.png, value_agent.png)."""
+    opponent: str = "bot"
+    """Red team of the game the scene comes from."""
+    team_size: int | None = None
+    """Players per team, 1..11 (default: the trained maximum team size)."""
+    scenario: Literal["offensive", "equal", "defensive"] = "equal"
+    """Where the ball spawns in that game."""
+    seed: int = 0
+    """Seed of the game."""
+    time_s: float = 2.0
+    """The scene is the game's state this many seconds after the start."""
+    agent: int = 0
+    """Blue agent (0-based) whose value is drawn."""
+    resolution: int = 80
+    """Grid points per axis."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LeagueArgs:
+    """Ratings (openskill Plackett-Luce) of checkpoints, the bot and a Sim2D team from round-robin games, kept in
+    a JSON file; each call with participants plays one more round and updates it."""
+
+    file: str = "league.json"
+    """The league file (created when missing)."""
+    participants: str = ""
+    """Comma-separated: checkpoint directories, bot, static, sim2d (empty: only print the table)."""
+    games: int = 10
+    """Games per pair."""
+    team_size: int | None = None
+    """Players per team (default: each blue checkpoint's trained maximum; Sim2D games: 3)."""
+    sim2d_team_cmd: str = ""
+    """Participant sim2d: the shell command that starts the Sim2D team."""
+
+    def __post_init__(self) -> None:
+        if self.games < 1:
+            raise ValueError(f"LeagueArgs.games={self.games} is out of range; allowed >= 1")
+
+
+EVALUATION_COMMANDS = {"render": _render, "value-map": _value_map, "league": _league}
+"""Commands of the evaluation suite besides ``evaluate``."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -129,6 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         return _train(rest)
     if command == "evaluate":
         return _evaluate(rest)
+    if command in EVALUATION_COMMANDS:
+        return EVALUATION_COMMANDS[command](rest)
     if command == "demo":
         from marladona.demo import main as demo_main
 
