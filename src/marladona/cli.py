@@ -46,6 +46,8 @@ class EvaluateArgs:
     """Players per team, 1..11 (default: the trained maximum team size)."""
     sim2d_team_cmd: str = ""
     """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
+    sim2d_games: int | None = None
+    """Games against the Sim2D team (default: --games)."""
     out: str = ""
     """Directory for results.json, results.md, figure.png and figure.svg (empty: write nothing)."""
     json: bool = False
@@ -123,7 +125,7 @@ def _evaluate(argv: list[str]) -> int:
 
         report = run_evaluation(args.checkpoint, scenarios, opponents, team_size=args.team_size, games=args.games,
                                 seed=args.seed, field_level=args.field_level, sim2d_team_cmd=args.sim2d_team_cmd,
-                                progress=progress)
+                                sim2d_games=args.sim2d_games, progress=progress)
     if args.out:
         files = write_report(report, args.out)
     if args.json:

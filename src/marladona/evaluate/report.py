@@ -55,9 +55,11 @@ def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, se
 
 def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Sequence[Opponent], *,
                    team_size: int | None = None, games: int = 100, seed: int = 0, field_level: int | None = None,
-                   sim2d_team_cmd: str = "", play: PlayConfig = PlayConfig(),
+                   sim2d_team_cmd: str = "", sim2d_games: int | None = None, play: PlayConfig = PlayConfig(),
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
-    """Play every (scenario, opponent) cell and return the ``results.json`` content (every number)."""
+    """Play every (scenario, opponent) cell and return the ``results.json`` content (every number).
+
+    ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes)."""
     from marladona.train.checkpoint import load_checkpoint
 
     params, config = load_checkpoint(checkpoint)
@@ -72,7 +74,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                     continue
                 if not sim2d_team_cmd.strip():
                     raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
-                res = sim2d_results(checkpoint, sim2d_team_cmd, games, size, seed)
+                res = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed)
             else:
                 res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
                                  team_size=size, scenario=scen, play=play)
@@ -124,7 +126,7 @@ def draw_figure(report: dict[str, Any], paths: Sequence[str | os.PathLike]) -> l
                 if m is None:
                     continue
                 e = Estimate(**m[metric])
-                err = np.array([[e.mean - e.low], [e.high - e.mean]]) * factor
+                err = np.maximum(np.array([[e.mean - e.low], [e.high - e.mean]]) * factor, 0.0)
                 ax.bar(k * width, e.mean * factor, width * 0.9, yerr=err, capsize=2,
                        color=COLOURS[k % len(COLOURS)], label=opp, error_kw={"linewidth": 0.8})
             ax.set_xticks([])

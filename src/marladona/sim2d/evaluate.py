@@ -102,7 +102,8 @@ def run_sim2d_games(
 
     Returns ``{"games", "win", "draw", "loss", "win_rate", "goals_for", "goals_against", "ownership",
     "passes", "ownership_losses", "duration_s", "cycles_per_s", "client_warnings", "client_lost_kicks",
-    "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view.
+    "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view, counted by
+    :class:`marladona.evaluate.metrics.GameResults` (``GameResults.from_sim2d(result["per_game"])``).
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
@@ -126,28 +127,27 @@ def run_sim2d_games(
         per_game.append(
             asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))
         )
-    n = len(per_game)
-    outcomes = [g["outcome_blue"] for g in per_game]
+    from marladona.evaluate.metrics import GameResults, outcome_counts
 
-    def mean(f):
-        return sum(f(g) for g in per_game) / n
-
+    results = GameResults.from_sim2d(per_game)
+    counts = outcome_counts(results)
+    n = counts["games"]
     rates = [g["cycles_per_s"] for g in per_game if g.get("cycles_per_s")]
     return {
         "games": n,
-        "win": outcomes.count("win"),
-        "draw": outcomes.count("draw"),
-        "loss": outcomes.count("loss"),
-        "win_rate": outcomes.count("win") / n,
-        "goals_for": mean(lambda g: g["blue"]["goals"]),
-        "goals_against": mean(lambda g: g["red"]["goals"]),
-        "ownership": mean(lambda g: g["blue"]["ownership"]),
-        "opponent_ownership": mean(lambda g: g["red"]["ownership"]),
-        "passes": mean(lambda g: g["blue"]["passes"]),
-        "opponent_passes": mean(lambda g: g["red"]["passes"]),
-        "ownership_losses": mean(lambda g: g["blue"]["ownership_losses"]),
-        "opponent_ownership_losses": mean(lambda g: g["red"]["ownership_losses"]),
-        "duration_s": mean(lambda g: g["duration_s"]),
+        "win": counts["win"],
+        "draw": counts["draw"],
+        "loss": counts["loss"],
+        "win_rate": counts["win"] / n,
+        "goals_for": counts["goals_for"] / n,
+        "goals_against": counts["goals_against"] / n,
+        "ownership": float(results.ownership[:, 0].mean()),
+        "opponent_ownership": float(results.ownership[:, 1].mean()),
+        "passes": float(results.passes[:, 0].mean()),
+        "opponent_passes": float(results.passes[:, 1].mean()),
+        "ownership_losses": float(results.ownership_losses[:, 0].mean()),
+        "opponent_ownership_losses": float(results.ownership_losses[:, 1].mean()),
+        "duration_s": float(results.duration_s.mean()),
         "cycles_per_s": sum(rates) / len(rates) if rates else None,
         "client_warnings": [w for g in per_game for w in g["client_warnings"]][:200],
         "client_lost_kicks": sum(g["client_lost_kicks"] for g in per_game),
