@@ -5,12 +5,13 @@ the log rcssserver writes, so that the league's own viewers (rcssmonitor, soccer
 and directions map to Sim2D as our bridge does (:class:`marladona.sim2d.bridge.Scales`: a point reflection
 and 19 Sim2D metres per metre); our blue team is side ``r``, red side ``l``, as in our Sim2D games. One of our
 control steps is one Sim2D cycle. The log holds the header ``ULG5``, a ``server_param`` line with the scaled
-goal width and body sizes, the play mode and team lines, and one ``show`` line per cycle::
+goal width and body sizes, the play mode and team lines, and one ``show`` line per cycle with all 11 slots of
+each side (unused ones disabled, state ``0``)::
 
     (show T (pm 2) (tm RED BLUE sl sr) ((b) x y vx vy) ((l 1) 0 0x1 x y vx vy body neck (v h 90)
      (s 8000 1 1 130600) (c 0 0 0 0 0 0 0 0 0 0 0)) ...)
 
-:func:`read_rcg` reads the ``show`` lines back (positions, directions, scores).
+:func:`read_rcg` reads the ``show`` lines back (positions, directions, scores of the enabled players).
 """
 
 from __future__ import annotations
@@ -24,10 +25,13 @@ import numpy as np
 
 from marladona.sim2d.bridge import Scales
 
+MAX_PLAYERS = 11
+"""Player slots per side in every ``show`` line (rcssserver writes all of them; readers expect them)."""
+_PLAYER_TAIL = " (v h 90) (s 8000 1 1 130600) (c 0 0 0 0 0 0 0 0 0 0 0))"
 PLAY_ON = 2
 """rcssserver's play-mode id of ``play_on``."""
 _SHOW_RE = re.compile(r"^\(show (\d+) \(pm (\d+)\) \(tm (\S+) (\S+) (\d+) (\d+)\) \(\(b\) (\S+) (\S+) (\S+) (\S+)\)")
-_PLAYER_RE = re.compile(r"\(\((l|r) (\d+)\) \d+ \S+ (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
+_PLAYER_RE = re.compile(r"\(\((l|r) (\d+)\) \d+ (0x[0-9a-f]+) (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
 
 
 def _name(text: str) -> str:
@@ -67,13 +71,16 @@ def write_rcg(path: str | os.PathLike, replay: dict[str, Any], scales: Scales = 
         bvx, bvy = scales.pos_to_sim(*bvel[t])
         parts = [f"(show {t + 1} (pm {PLAY_ON}) (tm {red} {blue} {score[t, 1]} {score[t, 0]})",
                  f"((b) {q(bx)} {q(by)} {q(bvx)} {q(bvy)})"]
-        for side, unums in (("l", range(nb, nb + nr)), ("r", range(nb))):
-            for k, i in enumerate(unums):
+        for side, first, count in (("l", nb, nr), ("r", 0, nb)):
+            for k in range(MAX_PLAYERS):
+                if k >= count:  # rcssserver lists every slot; an unused one is disabled (state 0)
+                    parts.append(f"(({side} {k + 1}) 0 0 0 0 0 0 0 0{_PLAYER_TAIL}")
+                    continue
+                i = first + k
                 x, y = scales.pos_to_sim(pose[t, i, 0], pose[t, i, 1])
                 vx, vy = scales.pos_to_sim(*vel[t, i])
                 body = scales.yaw_to_sim(pose[t, i, 2])
-                parts.append(f"(({side} {k + 1}) 0 0x1 {q(x)} {q(y)} {q(vx)} {q(vy)} {body:.3f} 0.000 (v h 90)"
-                             f" (s 8000 1 1 130600) (c 0 0 0 0 0 0 0 0 0 0 0))")
+                parts.append(f"(({side} {k + 1}) 0 0x1 {q(x)} {q(y)} {q(vx)} {q(vy)} {body:.3f} 0.000{_PLAYER_TAIL}")
         lines.append(" ".join(parts) + ")")
     atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return os.fspath(path)
@@ -99,7 +106,7 @@ def read_rcg(path: str | os.PathLike, scales: Scales | None = None) -> dict[str,
             bx, by = float(m.group(7)), float(m.group(8))
             balls.append(scales.pos_to_ours(bx, by) if scales else (bx, by))
             for pm in _PLAYER_RE.finditer(line):
-                x, y, body = float(pm.group(3)), float(pm.group(4)), float(pm.group(7))
+                x, y, body = float(pm.group(4)), float(pm.group(5)), float(pm.group(8))
                 if scales:
                     x, y = scales.pos_to_ours(x, y)
                     body = scales.yaw_to_ours(body)

@@ -25,10 +25,10 @@ RESOLUTION = 80
 """Grid points per axis of the paper's heat maps."""
 
 
-@functools.partial(jax.jit, static_argnames=("env", "network", "over", "agent"))
+@functools.partial(jax.jit, static_argnames=("env", "network", "over"))
 def _values(params: Any, env_params: EnvParams, pose: jax.Array, ball: jax.Array, team_size: jax.Array,
-            field_level: jax.Array, gx: jax.Array, gy: jax.Array, *, env: SoccerEnv, network: ActorCritic,
-            over: str, agent: int) -> jax.Array:
+            field_level: jax.Array, gx: jax.Array, gy: jax.Array, agent: jax.Array, *, env: SoccerEnv,
+            network: ActorCritic, over: str) -> jax.Array:
     g = gx.shape[0]
     poses = jnp.broadcast_to(pose, (g,) + pose.shape)
     balls = jnp.broadcast_to(ball, (g, 2))
@@ -39,7 +39,7 @@ def _values(params: Any, env_params: EnvParams, pose: jax.Array, ball: jax.Array
     state = env.make_state(poses, balls, jnp.broadcast_to(team_size, (g, 2)), field_level=field_level,
                            params=env_params)
     obs = env.observe(jax.random.split(jax.random.PRNGKey(0), g), state, env_params).critic
-    obs = jax.tree.map(lambda x: x[:, agent], obs)
+    obs = jax.tree.map(lambda x: jnp.take(x, agent, axis=1), obs)
     return network.value(params, obs)
 
 
@@ -61,7 +61,7 @@ def value_map(params: Any, network: ActorCritic, env: SoccerEnv, env_params: Env
     v = _values(params, noiseless, jnp.asarray(pose, jnp.float32), jnp.asarray(ball, jnp.float32),
                 jnp.asarray(team_size, jnp.int32), jnp.asarray(level, jnp.int32),
                 jnp.asarray(gx.ravel(), jnp.float32), jnp.asarray(gy.ravel(), jnp.float32),
-                env=env, network=network, over=over, agent=agent)
+                jnp.asarray(agent, jnp.int32), env=env, network=network, over=over)
     return np.asarray(v).reshape(resolution, resolution)
 
 
