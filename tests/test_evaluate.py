@@ -165,7 +165,7 @@ def test_league_rates_round_robin_games_and_keeps_them(tmp_path):
     from marladona.evaluate.league import load_league, pairings, play_round, save_league, table, win_probability
 
     assert pairings(["a", "bot", "static", "sim2d"]) == [("a", "bot"), ("a", "static"), ("a", "sim2d"),
-                                                         ("bot", "sim2d"), ("static", "sim2d")]
+                                                         ("bot", "sim2d")]
 
     def games(blue, red, n, seed, team_size):  # "a" always wins 1:0, every other pair draws
         g = np.array([[1, 0]] * n) if blue == "a" else np.zeros((n, 2), int)

@@ -35,7 +35,7 @@ class EvaluateArgs:
     red's half), or all."""
     opponents: str = "bot"
     """Comma-separated red teams: bot, static, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; plays
-    the equal scenario from the Sim2D kick-off) or checkpoint directories."""
+    the equal scenario from the Sim2D kick-off) or checkpoint directories. --opponent is the same option."""
     games: int = 100
     """Games per scenario and opponent."""
     seed: int = 0
@@ -112,6 +112,8 @@ def _evaluate(argv: list[str]) -> int:
     from marladona.evaluate.report import markdown_table, run_evaluation, write_report
     from marladona.evaluate.scenarios import parse_scenarios
 
+    argv = [a.replace("--opponent", "--opponents", 1) if a == "--opponent" or a.startswith("--opponent=") else a
+            for a in argv]  # the one-opponent spelling is the same option
     args = tyro.cli(EvaluateArgs, args=argv, prog="marladona evaluate")
     scenarios, opponents = parse_scenarios(args.scenarios), parse_opponents(args.opponents)
     with Progress(transient=True, disable=args.json) as bar:
@@ -131,7 +133,8 @@ def _evaluate(argv: list[str]) -> int:
     if args.json:
         cells = report["cells"]
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
-        line.update(team_size=report["team_size"], seed=report["seed"], cells=cells)
+        line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
+                    cells=cells)
         print(json.dumps(line))
     else:
         print(markdown_table(report), end="")

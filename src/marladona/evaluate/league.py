@@ -4,8 +4,8 @@ Sim2D team from round-robin games, kept in a JSON file and updated when new game
 Every pair of participants plays ``games`` deterministic games (seeded by the pair and the round). A pair with a
 checkpoint plays in our environment with the checkpoint as blue (two checkpoints: the first listed is blue);
 a pair with the Sim2D team plays through :func:`marladona.sim2d.evaluate.run_sim2d_games` (the other side
-blue). Two scripted teams do not play each other. Each game updates both ratings once (a draw ranks them
-equal). The file::
+blue). Scripted teams do not play each other; of them only the bot plays the Sim2D team. Each game updates both
+ratings once (a draw ranks them equal). The file::
 
     {"format": "marladona-league", "version": 1, "model": "PlackettLuce",
      "ratings": {name: {"mu", "sigma", "games", "win", "draw", "loss"}}, "rounds": [{"seed", "pairs": [...]}]}
@@ -77,15 +77,15 @@ def rate_games(league: dict[str, Any], blue: str, red: str, results: GameResults
 
 def pairings(participants: Sequence[str]) -> list[tuple[str, str]]:
     """(blue, red) pairs of a round robin: a checkpoint is blue against a scripted or Sim2D team; the Sim2D team
-    is always red; scripted teams do not meet."""
+    is always red; scripted teams do not meet each other, and of them only the bot meets the Sim2D team."""
     def rank(p: str) -> int:
         return 2 if p == "sim2d" else 1 if p in SCRIPTED else 0
 
     pairs = []
     for x, y in itertools.combinations(participants, 2):
         blue, red = sorted((x, y), key=rank)
-        if rank(blue) == 1 and rank(red) == 1:
-            continue
+        if rank(blue) == 1 and (rank(red) == 1 or blue != "bot"):
+            continue  # scripted teams do not meet; of them only the bot plays Sim2D games
         pairs.append((blue, red))
     return pairs
 

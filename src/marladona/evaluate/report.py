@@ -81,6 +81,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
             cells.append(Cell(scen.name, opp.name, res))
     return {
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
+        "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "field_level": field_level, "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
         "opponents": [o.name for o in opponents], "cells": [c.as_dict() for c in cells],
@@ -89,6 +90,12 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
 
 def _fmt(e: dict[str, float], factor: float, digits: int) -> str:
     return f"{e['mean'] * factor:.{digits}f} [{e['low'] * factor:.{digits}f}, {e['high'] * factor:.{digits}f}]"
+
+
+def _games_text(report: dict[str, Any]) -> str:
+    sim2d = report.get("sim2d_games", 0)
+    extra = f" ({sim2d} against the Sim2D team)" if sim2d and sim2d != report["games"] else ""
+    return f"{report['games']} games per cell{extra}"
 
 
 def markdown_table(report: dict[str, Any]) -> str:
@@ -104,7 +111,7 @@ def markdown_table(report: dict[str, Any]) -> str:
             _fmt(m["ownership_losses"], 1, 2), _fmt(m["goals_for"], 1, 2), _fmt(m["goals_against"], 1, 2),
             _fmt(m["duration_s"], 1, 1)]) + " |")
     return (f"Checkpoint `{report['checkpoint']}`, {report['team_size']}v{report['team_size']}, "
-            f"{report['games']} games per cell, seed {report['seed']}; means with 95 % confidence intervals.\n\n"
+            f"{_games_text(report)}, seed {report['seed']}; means with 95 % confidence intervals.\n\n"
             + "\n".join(lines) + "\n")
 
 
@@ -138,7 +145,8 @@ def draw_figure(report: dict[str, Any], paths: Sequence[str | os.PathLike]) -> l
                 ax.set_title(scen, fontsize=9)
     handles = [plt.Rectangle((0, 0), 1, 1, color=COLOURS[k % len(COLOURS)]) for k in range(len(opponents))]
     fig.legend(handles, opponents, loc="lower center", ncol=len(opponents), fontsize=8, frameon=False)
-    fig.suptitle(f"{report['team_size']}v{report['team_size']}, {report['games']} games per cell", fontsize=9)
+    fig.suptitle(f"{report['checkpoint']}, {report['team_size']}v{report['team_size']}, {_games_text(report)}",
+                 fontsize=9)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
     return save_figure(fig, paths)
 
