@@ -184,9 +184,8 @@ def _league(argv: list[str]) -> int:
 
 
 @dataclasses.dataclass(frozen=True)
-class RenderArgs:
-    """Play one game of a checkpoint and write its trajectory figure, frames, GIF/MP4, replay (with its browser
-    viewer) and rcssserver log."""
+class _GameArgs:
+    """The one game a picture is drawn from."""
 
     checkpoint: str
     """Checkpoint directory, or a run directory (its newest checkpoint)."""
@@ -200,6 +199,13 @@ class RenderArgs:
     """Where the ball spawns."""
     seed: int = 0
     """Seed of the start positions."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderArgs(_GameArgs):
+    """Play one game of a checkpoint and write its trajectory figure, frames, GIF/MP4, replay (with its browser
+    viewer) and rcssserver log."""
+
     gif_stride: int = 2
     """The GIF and MP4 show every n-th control step."""
 
@@ -209,27 +215,22 @@ class RenderArgs:
 
 
 @dataclasses.dataclass(frozen=True)
-class ValueMapArgs:
-    """The critic's value as heat maps over the ball's and over one agent's position (80 x 80 grid)."""
+class ValueMapArgs(_GameArgs):
+    """The critic's value of one blue agent as heat maps over the ball's and over its own position (files
+    value_ball.png, value_agent.png)."""
 
-    checkpoint: str
-    """Checkpoint directory, or a run directory (its newest checkpoint)."""
-    out: str
-    """Output directory (value_ball.png, value_agent.png)."""
-    opponent: str = "bot"
-    """Red team of the game the scene comes from."""
-    team_size: int | None = None
-    """Players per team, 1..11 (default: the trained maximum team size)."""
-    scenario: Literal["offensive", "equal", "defensive"] = "equal"
-    """Where the ball spawns in that game."""
-    seed: int = 0
-    """Seed of the game."""
     time_s: float = 2.0
-    """The scene is the game's state this many seconds after the start."""
+    """The scene is the game's state this many seconds after the start (or its last state)."""
     agent: int = 0
     """Blue agent (0-based) whose value is drawn."""
     resolution: int = 80
     """Grid points per axis."""
+
+    def __post_init__(self) -> None:
+        if self.time_s < 0:
+            raise ValueError(f"ValueMapArgs.time_s={self.time_s} is out of range; allowed >= 0")
+        if not 2 <= self.resolution <= 1000:
+            raise ValueError(f"ValueMapArgs.resolution={self.resolution} is out of range; allowed 2..1000")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -130,7 +130,7 @@ class Estimate:
     high: float
 
     def as_dict(self) -> dict[str, float]:
-        return {"mean": self.mean, "low": self.low, "high": self.high}
+        return dataclasses.asdict(self)
 
 
 def mean_ci(values: Any) -> Estimate:

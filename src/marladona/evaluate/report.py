@@ -8,7 +8,6 @@ Sim2D games start from the Sim2D kick-off (the ball at the centre spot) and are 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -32,17 +31,10 @@ COLOURS = ("#1f5fbf", "#e08a1e", "#3a9b3a", "#c8282d", "#7b4fb0", "#555555")
 """Bar colour of each opponent, in the order given."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Cell:
-    """The games of one scenario against one opponent."""
-
-    scenario: str
-    opponent: str
-    results: GameResults
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"scenario": self.scenario, "opponent": self.opponent, **outcome_counts(self.results),
-                "metrics": {k: v.as_dict() for k, v in summarize(self.results).items()}}
+def cell(scenario: str, opponent: str, results: GameResults) -> dict[str, Any]:
+    """One (scenario, opponent) entry of ``results.json``: outcome counts and every metric's estimate."""
+    return {"scenario": scenario, "opponent": opponent, **outcome_counts(results),
+            "metrics": {k: v.as_dict() for k, v in summarize(results).items()}}
 
 
 def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int) -> GameResults:
@@ -64,7 +56,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
 
     params, config = load_checkpoint(checkpoint)
     size = config.env.max_team_size if team_size is None else team_size
-    cells: list[Cell] = []
+    cells: list[dict[str, Any]] = []
     for opp in opponents:
         for scen in scenarios:
             if progress is not None:
@@ -78,13 +70,13 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
             else:
                 res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
                                  team_size=size, scenario=scen, play=play)
-            cells.append(Cell(scen.name, opp.name, res))
+            cells.append(cell(scen.name, opp.name, res))
     return {
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "field_level": field_level, "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
-        "opponents": [o.name for o in opponents], "cells": [c.as_dict() for c in cells],
+        "opponents": [o.name for o in opponents], "cells": cells,
     }
 
 
