@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import imageio.v3 as iio
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from marladona.config import EnvConfig
 from marladona.env.params import EnvParams
 from marladona.env.soccer import SoccerEnv
+from marladona.env.state import AgentObs
 from marladona.evaluate.games import Recording
 from marladona.policy.gee import ActorCritic, NetworkConfig
 
@@ -81,9 +83,11 @@ def test_gif_and_mp4_of_a_game(tmp_path):
 def critic():
     env = SoccerEnv(EnvConfig(max_team_size=1))
     params = env.default_params.replace(team_size_min=1, team_size_max=1)
-    _, obs = jax.jit(lambda k: env.reset(k, params))(jax.random.split(jax.random.PRNGKey(0), 2))
+    n, f = env.config.num_neighbours, 4 * env.config.history
+    obs = AgentObs(local=jnp.zeros((1, 18)), mates=jnp.zeros((1, n, f)), mates_mask=jnp.ones((1, n), bool),
+                   opps=jnp.zeros((1, n, f)), opps_mask=jnp.ones((1, n), bool))  # only the shapes matter
     net = ActorCritic(NetworkConfig())
-    return env, params, net, net.init(jax.random.PRNGKey(1), obs.critic)
+    return env, params, net, net.init(jax.random.PRNGKey(1), obs)
 
 
 def test_value_map_follows_the_critic_and_the_scene_symmetry(critic, tmp_path):
