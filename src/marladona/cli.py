@@ -59,7 +59,7 @@ class EvaluateArgs:
             raise ValueError(f"EvaluateArgs.games={self.games} is out of range; allowed >= 1")
         if self.team_size is not None and not 1 <= self.team_size <= 11:
             raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
-        if "sim2d" in self.opponents.split(",") and not self.sim2d_team_cmd.strip():
+        if "sim2d" in [o.strip() for o in self.opponents.split(",")] and not self.sim2d_team_cmd.strip():
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
 
 

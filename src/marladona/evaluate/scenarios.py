@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from marladona.config import EnvConfig, check_int, check_range
+from marladona.config import EnvConfig, check_int
 from marladona.env.params import EnvParams
 
 
@@ -91,7 +91,7 @@ def play_env(env_config: EnvConfig, env_params: EnvParams, team_size: int, scena
     neighbours = env_config.num_neighbours
     if team_size >= play.large_team_from:
         neighbours = max(neighbours, play.large_team_neighbours)
-    cfg = dataclasses.replace(env_config, max_team_size=max(team_size, 1), num_neighbours=neighbours,
+    cfg = dataclasses.replace(env_config, max_team_size=team_size, num_neighbours=neighbours,
                               auto_reset=False)
     scale = play.field_scale(team_size)
     params = env_params.replace(
@@ -102,5 +102,4 @@ def play_env(env_config: EnvConfig, env_params: EnvParams, team_size: int, scena
         ball_curriculum=False)
     if scenario is not None:
         params = params.replace(ball_spawn=(tuple(scenario.ball_box),) * len(env_params.ball_spawn))
-    check_range("field scale", scale, 1.0, None)
     return cfg, params.validate(cfg)
