@@ -115,7 +115,11 @@ def _evaluate(argv: list[str]) -> int:
     argv = [a.replace("--opponent", "--opponents", 1) if a == "--opponent" or a.startswith("--opponent=") else a
             for a in argv]  # the one-opponent spelling is the same option
     args = tyro.cli(EvaluateArgs, args=argv, prog="marladona evaluate")
-    scenarios, opponents = parse_scenarios(args.scenarios), parse_opponents(args.opponents)
+    try:
+        scenarios, opponents = parse_scenarios(args.scenarios), parse_opponents(args.opponents)
+    except ValueError as e:
+        print(f"marladona evaluate: {e}", file=sys.stderr)
+        return 2
     with Progress(transient=True, disable=args.json) as bar:
         task = bar.add_task("evaluating", total=len(scenarios) * len(opponents))
 

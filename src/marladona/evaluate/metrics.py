@@ -82,8 +82,8 @@ class GameResults:
 
     def totals(self, done: Any) -> dict[str, Any]:
         """Sums over the games where ``done [B]`` is true (jittable): ``games``, ``wins``, ``draws``,
-        ``losses``, ``goals_for``, ``goals_against``, ``game_steps_s`` (summed duration), ``ownership``,
-        ``passes``, ``ownership_losses`` (blue's, summed). The training logs divide them by ``games``."""
+        ``losses``, ``goals_for``, ``goals_against``, ``duration_s`` (summed), ``ownership``, ``passes``,
+        ``ownership_losses`` (blue's, summed). The training logs divide them by ``games``."""
         d = jnp.asarray(done).astype(jnp.float32)
         f = lambda x: jnp.sum(d * jnp.asarray(x).astype(jnp.float32))
         return {"games": jnp.sum(d), "wins": f(self.win), "draws": f(self.draw), "losses": f(self.loss),
