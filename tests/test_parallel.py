@@ -134,7 +134,7 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
     for a, b in ((straight, resumed), (straight, again)):
         assert same(a.params, b.params) and same(a.opt_state, b.opt_state) and same(a.key, b.key)
         assert same(a.env_state, b.env_state)
-    assert json.loads((root / "halves" / "config.json").read_text())["devices"] == 2
+    assert json.loads((root / "halves" / "config.json").read_text())["config"]["devices"] == 2
     for leaf in jax.tree.leaves(straight.params):
         shards = [np.asarray(s.data) for s in leaf.addressable_shards]
         assert len(shards) == 2 and np.array_equal(shards[0], shards[1])

@@ -4,13 +4,11 @@ whose team sizes and dense-reward multiplier then reach the games."""
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from flax import serialization
 
 import marladona
 from marladona.config import EnvConfig
@@ -20,7 +18,6 @@ from marladona.train import checkpoint as ckpt_lib
 from marladona.train import curriculum, ppo
 from marladona.train.adversary import StaticShare, get_adversary
 from marladona.train.config import PPOConfig, StageConfig, TrainConfig
-from marladona.train.runner import Trainer, load_run_config, read_metrics, train
 
 DENSE = ("ball_to_goal", "base_to_ball", "ball_direction")
 
@@ -178,25 +175,3 @@ def test_stage_config_errors_name_the_field():
         StageConfig(static_share=(1.5, 0.25))
     with pytest.raises(ValueError, match=r"StageConfig.team_size_max\[0\]=3 is outside the allowed range \[1, 2\]"):
         TrainConfig(env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_max=2))
-
-
-def test_runs_saved_before_stages_resume_at_stage_zero(tmp_path):
-    """A run directory whose config and checkpoint predate the stages resumes, with no stages."""
-    config = TrainConfig(num_envs=4, iterations=1, progress=False, run_dir=str(tmp_path / "old"),
-                         env=EnvConfig(max_team_size=1), env_params=EnvParams(team_size_min=1, team_size_max=1),
-                         stages=StageConfig.off(), ppo=PPO)
-    train(config)
-    run = tmp_path / "old"
-    saved = json.loads((run / "config.json").read_text())
-    del saved["stages"]
-    (run / "config.json").write_text(json.dumps(saved))
-    ckpt = ckpt_lib.list_checkpoints(run)[-1]
-    state_file = ckpt / "train_state.msgpack"
-    raw = serialization.msgpack_restore(state_file.read_bytes())
-    del raw["stage"]
-    state_file.write_bytes(serialization.msgpack_serialize(raw))
-    assert load_run_config(run).stages == StageConfig.off()
-    state, _ = train(dataclasses.replace(config, run_dir=None, resume=str(run), iterations=2))
-    assert int(state.iteration) == 2 and int(state.stage.stage) == 0
-    assert [m["train/iteration"] for m in read_metrics(run)] == [1, 2]
-    assert Trainer(load_run_config(run)).config.stages.num_stages == 0

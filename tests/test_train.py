@@ -20,7 +20,8 @@ from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
 from marladona.train.adversary import StaticShare, get_adversary
 from marladona.train.config import PPOConfig, StageConfig, TrainConfig, config_from_dict, config_to_dict
-from marladona.train.runner import read_metrics, train
+from marladona.train.migrations import FORMAT_VERSION
+from marladona.train.runner import load_run_config, read_metrics, train
 
 TINY = TrainConfig(
     num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3,
@@ -71,7 +72,9 @@ def test_same_seed_same_result_and_different_seed_differs(runs):
 def test_run_directory_contents(runs):
     root, straight, _ = runs
     run = root / "straight"
-    saved = config_from_dict(TrainConfig, json.loads((run / "config.json").read_text()))
+    record = json.loads((run / "config.json").read_text())
+    assert record["format"] == FORMAT_VERSION
+    saved = config_from_dict(TrainConfig, record["config"])
     # devices=0 ("every local device") is saved as the count used: one in this process.
     assert saved == dataclasses.replace(TINY, run_dir=str(run), devices=1)
     assert "commit" in json.loads((run / "git.json").read_text())
@@ -102,6 +105,18 @@ def test_resume_rejects_a_changed_config(runs):
         train(dataclasses.replace(TINY, resume=str(root / "halves"), num_envs=16, iterations=5))
     with pytest.raises(FileExistsError, match="--resume"):
         train(dataclasses.replace(TINY, run_dir=str(root / "straight")))
+
+
+def test_cli_resume_applies_the_given_values(runs, capsys):
+    """Values given with `--resume` that equal the run's, and the mutable ones, are applied (the refusals:
+    tests/test_resume.py)."""
+    root, _, _ = runs
+    run = str(root / "halves")
+    saved = load_run_config(run)
+    assert cli.main(["train", "--resume", run, "--seed", "3", "--iterations", "4", "--no-progress"]) == 0
+    assert load_run_config(run) == dataclasses.replace(saved, resume=run, run_dir=run, progress=False)
+    assert cli.main(["train", "--resume", str(root / "nothing")]) == 2
+    assert "no config.json" in capsys.readouterr().err
 
 
 def test_checkpoint_round_trip(runs, tmp_path):
@@ -265,40 +280,3 @@ def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
     assert cli.main(["evaluate", "--checkpoint", str(path), "--opponent", "bot", "--games", "4", "--json"]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
-
-
-def test_configs_saved_before_the_squeezed_ball_mass_keep_the_light_ball():
-    """A config saved before ``EnvParams.ball_coupled_mass`` existed loads with the ball's own mass there, the
-    physics it was trained with; a config that has the field keeps its value."""
-    from marladona.train.config import config_from_saved, config_to_dict
-
-    data = config_to_dict(TrainConfig())
-    del data["env_params"]["ball_coupled_mass"]
-    old = config_from_saved(data)
-    assert old.env_params.ball_coupled_mass == old.env_params.ball_mass
-    assert config_from_saved(config_to_dict(TrainConfig())).env_params.ball_coupled_mass == 27.4
-
-
-def test_configs_saved_before_the_stage_static_share_keep_their_recipe():
-    """A config saved before ``StageConfig.static_share`` and the initial levels existed (one 3v3 stage, a
-    quarter of the games static) loads as that recipe: the same static share in every stage, levels drawn.
-    The shipped checkpoint was trained with this release's defaults (recipe and physics)."""
-    from marladona.train.config import config_from_saved, config_to_dict
-
-    data = config_to_dict(dataclasses.replace(
-        TrainConfig(), static_share=0.25,
-        stages=StageConfig(team_size_min=(3,), team_size_max=(3,), dense_scale=(1.0,), static_share=())))
-    for key in ("initial_field_level", "initial_ball_level"):
-        del data[key]
-    del data["stages"]["static_share"]
-    old = config_from_saved(data)
-    assert old.stages.static_share == () and old.stages.team_size_min == (3,)
-    assert (old.static_share, old.initial_field_level, old.initial_ball_level) == (0.25, None, None)
-    assert config_from_saved(config_to_dict(TrainConfig())) == TrainConfig()
-    from pathlib import Path
-
-    _, shipped = marladona.load_checkpoint(Path(__file__).resolve().parents[1] / "pretrained" / "3v3")
-    default = TrainConfig()
-    assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
-        default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
-    assert shipped.env == default.env and shipped.env_params == default.env_params

@@ -1,7 +1,7 @@
 """``marladona <command>``: train, evaluate, demo, serve-sim2d.
 
-``marladona train`` and ``marladona evaluate`` are generated from their config dataclasses (tyro), so every
-option is documented in ``--help``; the other commands have their own parsers.
+``marladona train``, ``evaluate`` and ``demo`` are generated from their config dataclasses (tyro), so every
+option is documented in ``--help``.
 """
 
 from __future__ import annotations
@@ -49,45 +49,44 @@ class EvaluateArgs:
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; --opponent sim2d needs --sim2d-team-cmd")
 
 
+@dataclasses.dataclass(frozen=True)
+class _ResumeOption:
+    resume: str | None = None
+
+
 def _train(argv: list[str]) -> int:
     import tyro
 
     from marladona.parallel import use_host_devices
     from marladona.train.config import TrainConfig
-    from marladona.train.runner import load_run_config, train
+    from marladona.train.runner import load_run_config, resolve_config, train
 
+    # --resume RUN first: the run's saved config is the default of every other option, so that the options
+    # given on the command line replace its values (and are refused below when they may not change).
+    found, _ = tyro.cli(_ResumeOption, args=argv, prog="marladona train", return_unknown_args=True,
+                        add_help=False)
     default = TrainConfig()
-    resume = _option_value(argv, "--resume")
-    if resume is not None:  # options not given on the command line keep the resumed run's values
-        from pathlib import Path
-
-        path = Path(resume) / "config.json"
-        if not path.is_file():
-            print(f"marladona train: --resume {resume}: no config.json there (not a run directory)",
-                  file=sys.stderr)
+    if found.resume is not None:
+        try:
+            default = load_run_config(found.resume)
+        except (OSError, ValueError) as e:
+            print(f"marladona train: --resume {found.resume}: {e}", file=sys.stderr)
             return 2
-        default = load_run_config(resume)
     config = tyro.cli(TrainConfig, args=argv, default=default, prog="marladona train",
                       description="Train the blue team with PPO against an adversary (red).")
-    if resume is not None:
-        config = dataclasses.replace(config, resume=resume)
     if config.devices != 1:
         try:  # on a CPU: as many XLA devices as asked for, or one per core (before JAX's first computation)
             use_host_devices(config.devices or None)
         except RuntimeError:
             pass  # JAX already runs in this process (called from Python): train() checks the devices it has
+    try:
+        config = resolve_config(config)
+    except ValueError as e:
+        print(f"marladona train: {e}", file=sys.stderr)
+        return 2
     _, run_dir = train(config)
     print(f"run directory: {run_dir}")
     return 0
-
-
-def _option_value(argv: list[str], name: str) -> str | None:
-    for i, arg in enumerate(argv):
-        if arg == name and i + 1 < len(argv):
-            return argv[i + 1]
-        if arg.startswith(name + "="):
-            return arg.split("=", 1)[1]
-    return None
 
 
 def _evaluate(argv: list[str]) -> int:

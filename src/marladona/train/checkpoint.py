@@ -2,14 +2,15 @@
 
 A checkpoint is a directory::
 
-    checkpoint.json      {"format": 1, "iteration": N, "config": <TrainConfig as JSON>}
+    checkpoint.json      {"format": 2, "iteration": N, "config": <TrainConfig as JSON>}
     policy.msgpack       the network parameters {"actor": ..., "critic": ...}
     train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
                          observations, RNG key, iteration; what ``--resume`` needs
 
 It is written into a temporary sibling directory and renamed into place, so a crash never leaves a partial
 checkpoint behind; ``checkpoint.json`` is written last inside it. A run directory keeps its checkpoints in
-``checkpoints/iter_<N>/``.
+``checkpoints/iter_<N>/``. ``format`` is the version of the saved layout; checkpoints of earlier versions
+are read through :mod:`marladona.train.migrations`.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ import jax
 import numpy as np
 from flax import serialization
 
-from marladona.train.config import TrainConfig, config_from_saved, config_to_dict
+from marladona.train import migrations
+from marladona.train.config import TrainConfig, config_to_dict
+from marladona.train.migrations import FORMAT_VERSION
 
-FORMAT_VERSION = 1
 CHECKPOINT_DIR = "checkpoints"
 _META = "checkpoint.json"
 _POLICY = "policy.msgpack"
@@ -126,9 +128,7 @@ def read_meta(path: str | os.PathLike) -> dict[str, Any]:
     """The parsed ``checkpoint.json`` of a checkpoint (or run) directory."""
     ckpt = resolve_checkpoint(path)
     meta = json.loads((ckpt / _META).read_text())
-    if meta.get("format") != FORMAT_VERSION:
-        raise ValueError(f"{ckpt / _META}: unsupported checkpoint format {meta.get('format')!r} "
-                         f"(this version reads {FORMAT_VERSION})")
+    migrations.check_format(meta.get("format"), str(ckpt / _META))
     return meta
 
 
@@ -167,7 +167,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     meta = read_meta(ckpt)
     params = serialization.msgpack_restore((ckpt / _POLICY).read_bytes())
     params = jax.tree.map(jax.numpy.asarray, params)
-    return Checkpoint(params, config_from_saved(meta["config"]))
+    return Checkpoint(params, migrations.config_from_saved(meta["config"], meta["format"], str(ckpt / _META)))
 
 
 def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
@@ -179,9 +179,8 @@ def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
         raise FileNotFoundError(f"{ckpt} holds only policy parameters (no {_STATE}); it cannot be resumed")
     host_template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), template)
     saved = serialization.msgpack_restore((ckpt / _STATE).read_bytes())
-    if isinstance(saved, dict) and "stage" not in saved and hasattr(template, "stage"):
-        # Saved before the staged curriculum existed: such runs have no stages, so stage 0 continues them.
-        saved["stage"] = serialization.to_state_dict(host_template.stage)
+    if isinstance(saved, dict):
+        saved = migrations.upgrade_state(saved, meta["format"], serialization.to_state_dict(host_template))
     state = serialization.from_state_dict(host_template, saved)
     for want, got in zip(jax.tree.leaves(host_template), jax.tree.leaves(state), strict=True):
         if np.shape(want) != np.shape(got) or np.asarray(got).dtype != want.dtype:

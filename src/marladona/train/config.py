@@ -93,9 +93,7 @@ class StageConfig:
 
     trigger_win_rate: float = 0.6
     """Win rate of the training games (all of them, static red teams included) over the last ``window``
-    iterations that moves the run to its next stage. Default 0.6: in branches of a mixed 1v1-3v3 run, moving
-    to 3v3 at a training win rate of 0.64 beat staying mixed in 3v3 games against the bot (75 against 43 wins
-    of 200), while moving at 0.39 gained little (docs/performance.md)."""
+    iterations that moves the run to its next stage (docs/performance.md, "Time to skill", says why 0.6)."""
     window: int = 20
     """Iterations whose finished training games the trigger's win rate covers (only the current stage's)."""
     min_iterations: int = 50
@@ -112,7 +110,7 @@ class StageConfig:
     """TrainConfig.static_share of stages 1, 2, ... (the share of the games whose red team stands still);
     empty: every stage keeps TrainConfig.static_share. Default: stage 0 plays standing red teams only
     (TrainConfig.static_share 1), so the trainee learns to score before it meets the bot; from stage 1 on a
-    quarter of the games stay static (docs/performance.md, run 11)."""
+    quarter of the games stay static."""
 
     @classmethod
     def off(cls) -> StageConfig:
@@ -158,8 +156,9 @@ class TrainConfig:
     run_dir: str | None = None
     """Run directory for config, logs and checkpoints (default: runs/<date>-<time>)."""
     resume: str | None = None
-    """Continue the run in this directory exactly where its latest checkpoint stopped (its saved config is used;
-    only iterations, checkpoint_every, keep_checkpoints and progress may be changed)."""
+    """Continue the run in this directory exactly where its latest checkpoint stopped. Its saved config is used;
+    only checkpoint_every, iterations, keep_checkpoints and progress may be given other values (other given
+    values must equal the run's)."""
     iterations: int = 1000
     """Total training iterations (one rollout of ppo.num_steps per game, then the PPO update)."""
     seed: int = 0
@@ -169,10 +168,9 @@ class TrainConfig:
     devices: int = 0
     """Devices the games and the update are split over (data-parallel PPO: each device plays ``num_envs /
     devices`` games and the devices' gradients are summed); 0 = every local device (as many as divide
-    ``num_envs``): all GPUs, or on a CPU one XLA device per core (``marladona train`` splits the host first;
-    1.13-1.15x one device on 2 cores, docs/performance.md). The numbers depend on the count (each device
-    draws its own games), so the run records it and a resume keeps it; pass 1 for results that do not depend
-    on the machine's core count."""
+    ``num_envs``): all GPUs, or on a CPU one XLA device per core (``marladona train`` splits the host first).
+    The numbers depend on the count (each device draws its own games), so the run records it and a resume
+    keeps it; pass 1 for results that do not depend on the machine's core count."""
     adversary: str = "bot"
     """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
     static_share: float = 1.0
@@ -284,20 +282,3 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
         else:
             kwargs[name] = _tuplify(value)
     return cls(**kwargs)
-
-
-def config_from_saved(data: dict[str, Any]) -> TrainConfig:
-    """A :class:`TrainConfig` from a saved ``config.json`` or checkpoint: fields added since are given the value
-    that reproduces what such a run did (one device, no stages, the ball's own mass in the contact solver, the
-    same static share in every stage, initial levels drawn)."""
-    data = dict(data)
-    data.setdefault("devices", 1)
-    data.setdefault("stages", config_to_dict(StageConfig.off()))
-    if isinstance(data["stages"], dict):
-        data["stages"] = {"static_share": [], **data["stages"]}
-    data.setdefault("initial_field_level", None)
-    data.setdefault("initial_ball_level", None)
-    if isinstance(data.get("env_params"), dict):
-        env_params = data["env_params"] = dict(data["env_params"])
-        env_params.setdefault("ball_coupled_mass", env_params.get("ball_mass", EnvParams().ball_mass))
-    return config_from_dict(TrainConfig, data)

@@ -2,7 +2,7 @@
 
 A run directory holds::
 
-    config.json      the resolved TrainConfig
+    config.json      the resolved TrainConfig, {"format": N, "config": ...} (see marladona.train.migrations)
     git.json         commit of the code that ran (and git.diff when the tree had changes)
     metrics.jsonl    one JSON object per iteration, namespaced keys (train/, loss/, perf/, reward/<term>, game/,
                      curriculum/)
@@ -31,11 +31,11 @@ import jax
 from marladona.env.soccer import SoccerEnv
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
-from marladona.train import ppo
+from marladona.train import migrations, ppo
 from marladona.train.adversary import StaticShare, get_adversary
-from marladona.train.config import TrainConfig, config_from_saved, config_to_dict
+from marladona.train.config import TrainConfig, config_to_dict
 
-RESUME_MUTABLE = ("iterations", "checkpoint_every", "keep_checkpoints", "progress", "resume", "run_dir")
+RESUME_MUTABLE = frozenset({"iterations", "checkpoint_every", "keep_checkpoints", "progress"})
 """TrainConfig fields that may differ between a run and its resumption (they do not change the computation)."""
 
 Hook = Callable[[Path, int, Any, dict], None]
@@ -62,34 +62,52 @@ def git_info() -> dict[str, Any]:
 
 
 def resolve_config(config: TrainConfig) -> TrainConfig:
-    """For ``config.resume``: the saved config of that run with the mutable fields taken from ``config``.
-    Raises ``ValueError`` naming any other field that differs from the saved run."""
+    """For ``config.resume``: ``config`` checked against the saved config of that run
+    (:func:`merge_resume_config`), else ``config`` as it is."""
     if config.resume is None:
         return config
-    path = Path(config.resume) / "config.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"--resume {config.resume}: no config.json there (not a run directory)")
-    return merge_resume_config(load_run_config(config.resume), config)
+    return merge_resume_config(load_run_config(config.resume), resolve_devices(config))
 
 
 def load_run_config(run_dir: str | Path) -> TrainConfig:
-    """The saved ``config.json`` of a run directory. Runs saved before ``TrainConfig.devices`` existed ran on
-    one device, and resume on one; runs saved before ``TrainConfig.stages`` existed had no stages."""
-    return config_from_saved(json.loads((Path(run_dir) / "config.json").read_text()))
+    """The saved ``config.json`` of a run directory, read through :mod:`marladona.train.migrations`."""
+    path = Path(run_dir) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"no config.json in {run_dir} (not a run directory)")
+    version, data = migrations.read_config_record(json.loads(path.read_text()), str(path))
+    return migrations.config_from_saved(data, version, str(path))
 
 
 def merge_resume_config(saved: TrainConfig, given: TrainConfig) -> TrainConfig:
-    """``saved`` with the resume-mutable fields of ``given``; other differences are an error."""
+    """The config that resumes the run of ``saved`` in the directory ``given.resume``: ``given`` must equal
+    ``saved`` except in :data:`RESUME_MUTABLE` (whose values it sets), ``resume`` and ``run_dir`` (unset, the
+    run's saved directory or the resumed one); any other difference is a ``ValueError`` naming the field. Start
+    from the saved config, ``dataclasses.replace(load_run_config(run), resume=run, iterations=...)``, to
+    change only some fields (``marladona train --resume`` does so)."""
+    allowed = ", ".join(sorted(RESUME_MUTABLE))
     for field in dataclasses.fields(TrainConfig):
-        if field.name in RESUME_MUTABLE:
+        name = field.name
+        if name in RESUME_MUTABLE or name == "resume":
             continue
-        if getattr(saved, field.name) != getattr(given, field.name) and \
-                getattr(given, field.name) != field.default:
-            raise ValueError(f"--resume: TrainConfig.{field.name}={getattr(given, field.name)!r} differs from the "
-                             f"run's {getattr(saved, field.name)!r}; only {', '.join(RESUME_MUTABLE[:4])} may "
-                             "change when resuming")
-    return dataclasses.replace(saved, **{k: getattr(given, k) for k in RESUME_MUTABLE if k != "run_dir"},
+        mine, theirs = getattr(given, name), getattr(saved, name)
+        if mine == theirs or name == "run_dir" and (mine is None or Path(mine) == Path(given.resume)):
+            continue
+        path, mine, theirs = _first_difference(f"TrainConfig.{name}", mine, theirs)
+        raise ValueError(f"--resume {given.resume}: {path}={mine!r} differs from the run's {theirs!r}; only "
+                         f"{allowed} may change when resuming")
+    return dataclasses.replace(saved, **{k: getattr(given, k) for k in RESUME_MUTABLE}, resume=given.resume,
                                run_dir=given.resume)
+
+
+def _first_difference(path: str, a: Any, b: Any) -> tuple[str, Any, Any]:
+    """The dotted path and values of the first field in which the unequal values ``a`` and ``b`` differ,
+    descending into nested config dataclasses of the same type."""
+    if dataclasses.is_dataclass(a) and type(a) is type(b):
+        for field in dataclasses.fields(a):
+            x, y = getattr(a, field.name), getattr(b, field.name)
+            if x != y:
+                return _first_difference(f"{path}.{field.name}", x, y)
+    return path, a, b
 
 
 def resolve_devices(config: TrainConfig) -> TrainConfig:
@@ -231,7 +249,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
         _truncate_metrics(run_dir / "metrics.jsonl", start)
     else:
         state, start = trainer.init_state(), 0
-    ckpt_lib.atomic_write_json(run_dir / "config.json", config_to_dict(config))
+    ckpt_lib.atomic_write_json(run_dir / "config.json", migrations.config_record(config_to_dict(config)))
     info = git_info()
     ckpt_lib.atomic_write_json(run_dir / "git.json", {"commit": info["commit"], "dirty": info["dirty"]})
     if info["diff"]:

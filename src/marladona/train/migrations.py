@@ -1,0 +1,103 @@
+"""Versions of the saved run format and the migrations that read the earlier ones.
+
+A run directory's ``config.json`` and every checkpoint's ``checkpoint.json`` carry ``"format":
+FORMAT_VERSION`` next to the saved :class:`~marladona.train.config.TrainConfig`; the checkpoint's
+``train_state.msgpack`` is read by the same version. Reading a file of an earlier version applies the
+migrations from its version up, in order: ``CONFIG_MIGRATIONS[k]`` turns a saved config dict of version ``k``
+into one of version ``k + 1``, ``STATE_MIGRATIONS[k]`` does the same for a saved training state. A change of
+what is saved (a new config field, a renamed one, a new entry in the training state) bumps FORMAT_VERSION and
+adds one such function here, which gives a new field the value that reproduces what the older runs did.
+
+Versions:
+
+1. ``config.json`` is the bare config dict. Its first releases lacked some fields: ``devices``, ``stages``
+   (and later ``stages.static_share``), ``initial_field_level``, ``initial_ball_level``,
+   ``env_params.ball_coupled_mass``; the training state lacked ``stage``.
+2. ``config.json`` is ``{"format": 2, "config": {...}}``; every field is written.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from marladona.env.params import EnvParams
+from marladona.train.config import TrainConfig, config_from_dict
+
+FORMAT_VERSION = 2
+"""The version this code writes."""
+
+_NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
+
+
+def config_v1_to_v2(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 1 to 2: fill the fields that early version-1 files lack with what those runs did: one device,
+    no stages, the same static share in every stage, initial levels drawn, the ball's own mass in the contact
+    solver."""
+    config = dict(config)
+    config.setdefault("devices", 1)
+    config.setdefault("stages", _NO_STAGES)
+    if isinstance(config["stages"], dict):
+        config["stages"] = {"static_share": [], **config["stages"]}
+    config.setdefault("initial_field_level", None)
+    config.setdefault("initial_ball_level", None)
+    if isinstance(config.get("env_params"), dict):
+        env_params = config["env_params"] = dict(config["env_params"])
+        env_params.setdefault("ball_coupled_mass", env_params.get("ball_mass", EnvParams().ball_mass))
+    return config
+
+
+def state_v1_to_v2(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 1 to 2: a training state saved before the staged curriculum has no ``stage`` entry; such runs
+    had no stages, so the initial stage state of ``template`` (stage 0) continues them."""
+    if "stage" not in state and "stage" in template:
+        state = {**state, "stage": template["stage"]}
+    return state
+
+
+CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2}
+"""``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
+STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2}
+"""``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
+given the state dict of the current code's initial state."""
+
+
+def check_format(version: Any, where: str) -> int:
+    """``version`` if this code reads it, else a ``ValueError`` naming ``where``, the version and the range."""
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= FORMAT_VERSION:
+        raise ValueError(f"{where}: unsupported format {version!r}; this version of marladona reads formats 1 "
+                         f"to {FORMAT_VERSION}")
+    return version
+
+
+def config_record(config: dict[str, Any]) -> dict[str, Any]:
+    """The JSON object a run directory's ``config.json`` holds for the config dict ``config``."""
+    return {"format": FORMAT_VERSION, "config": config}
+
+
+def read_config_record(data: dict[str, Any], where: str) -> tuple[int, dict[str, Any]]:
+    """``(version, config dict)`` of a parsed ``config.json`` (version 1: the bare config dict)."""
+    if "format" not in data:
+        return 1, data
+    return check_format(data["format"], where), data["config"]
+
+
+def upgrade_config(config: dict[str, Any], version: int) -> dict[str, Any]:
+    """A saved config dict of ``version`` as the current version writes it."""
+    for k in range(version, FORMAT_VERSION):
+        config = CONFIG_MIGRATIONS[k](config)
+    return config
+
+
+def upgrade_state(state: dict[str, Any], version: int, template: dict[str, Any]) -> dict[str, Any]:
+    """A saved training state of ``version`` as the current version writes it (``template``: the state dict of
+    the current code's initial state)."""
+    for k in range(version, FORMAT_VERSION):
+        state = STATE_MIGRATIONS[k](state, template)
+    return state
+
+
+def config_from_saved(config: dict[str, Any], version: int, where: str = "saved config") -> TrainConfig:
+    """The :class:`TrainConfig` of a saved config dict of format ``version`` (``where`` names the file in
+    errors)."""
+    return config_from_dict(TrainConfig, upgrade_config(config, check_format(version, where)))

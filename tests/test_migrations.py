@@ -1,0 +1,106 @@
+"""Saved-format versions: run directories of every earlier format load, resume and are rewritten as the current
+one; unknown formats are refused by name."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import marladona
+from marladona.train import checkpoint as ckpt_lib
+from marladona.train import migrations
+from marladona.train.config import StageConfig, TrainConfig, config_to_dict
+from marladona.train.runner import Trainer, load_run_config, train
+
+DATA = Path(__file__).resolve().parent / "data"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _copy(name: str, tmp_path: Path) -> Path:
+    run = tmp_path / name
+    shutil.copytree(DATA / name, run)
+    return run
+
+
+def test_every_earlier_version_has_one_migration_of_each_kind():
+    assert migrations.FORMAT_VERSION >= 2
+    assert sorted(migrations.CONFIG_MIGRATIONS) == list(range(1, migrations.FORMAT_VERSION))
+    assert sorted(migrations.STATE_MIGRATIONS) == list(range(1, migrations.FORMAT_VERSION))
+    for name in ("format1", "format1-oldest"):  # the fixtures are of version 1
+        assert "format" not in json.loads((DATA / name / "config.json").read_text())
+        meta = ckpt_lib.read_meta(DATA / name)
+        assert meta["format"] == 1
+
+
+def test_format1_run_loads_with_its_saved_values():
+    """The last layout of format 1 (every field present) loads as it was saved, state included."""
+    config = load_run_config(DATA / "format1")
+    checkpoint = marladona.load_checkpoint(DATA / "format1")
+    assert checkpoint.config == config
+    assert (config.seed, config.devices, config.num_envs, config.static_share) == (5, 1, 1, 1.0)
+    assert (config.initial_field_level, config.initial_ball_level) == (0, 10)
+    assert config.stages == StageConfig(team_size_min=(1,), team_size_max=(1,), dense_scale=(0.5,),
+                                        static_share=(0.5,))
+    assert config.env_params.ball_coupled_mass == 27.4
+    trainer = Trainer(config)
+    template = trainer.state_template()
+    shapes = lambda tree: [(x.shape, x.dtype) for x in jax.tree.leaves(tree)]
+    assert shapes(checkpoint.params) == shapes(template.params)
+    state, iteration = ckpt_lib.load_train_state(DATA / "format1", template)
+    assert iteration == 1 and int(state.iteration) == 1
+    for a, b in zip(jax.tree.leaves(state.params), jax.tree.leaves(checkpoint.params), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_oldest_format1_run_resumes_as_it_was_trained_and_is_rewritten_in_the_current_format(tmp_path):
+    """A run saved before devices, stages, their static share, the initial levels and the squeezed ball mass
+    existed (and whose training state has no stage) loads as such a run trained: one device, no stages, its
+    static share, levels drawn, the ball's own mass; it resumes at stage 0 and is saved again as the current
+    format."""
+    run = _copy("format1-oldest", tmp_path)
+    config = load_run_config(run)
+    assert config == marladona.load_checkpoint(run).config
+    assert (config.devices, config.stages, config.static_share) == (1, StageConfig.off(), 0.25)
+    assert (config.initial_field_level, config.initial_ball_level) == (None, None)
+    assert config.env_params.ball_coupled_mass == config.env_params.ball_mass
+    state, _ = train(dataclasses.replace(config, resume=str(run), iterations=2))
+    assert int(state.iteration) == 2 and int(state.stage.stage) == 0
+    saved = json.loads((run / "config.json").read_text())
+    assert saved["format"] == migrations.FORMAT_VERSION
+    assert migrations.config_from_saved(saved["config"], saved["format"]) == load_run_config(run)
+    assert load_run_config(run) == dataclasses.replace(config, iterations=2, resume=str(run), run_dir=str(run))
+    assert ckpt_lib.read_meta(run)["format"] == migrations.FORMAT_VERSION  # the new checkpoint
+
+
+def test_unknown_formats_are_refused_by_name(tmp_path):
+    run = _copy("format1", tmp_path)
+    ckpt = ckpt_lib.list_checkpoints(run)[-1]
+    meta = json.loads((ckpt / "checkpoint.json").read_text())
+    for bad in (migrations.FORMAT_VERSION + 1, 0, "2"):
+        (ckpt / "checkpoint.json").write_text(json.dumps({**meta, "format": bad}))
+        with pytest.raises(ValueError, match=rf"checkpoint.json: unsupported format {bad!r}; .* formats 1 to"):
+            marladona.load_checkpoint(run)
+    (run / "config.json").write_text(json.dumps(migrations.config_record(config_to_dict(TrainConfig())) |
+                                                {"format": 99}))
+    with pytest.raises(ValueError, match="config.json: unsupported format 99"):
+        load_run_config(run)
+
+
+def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
+    """Migrations leave a current config alone; the shipped checkpoint (format 1) was trained with this
+    release's defaults (recipe and physics) and loads as such."""
+    data = config_to_dict(TrainConfig())
+    assert migrations.config_from_saved(data, migrations.FORMAT_VERSION) == TrainConfig()
+    assert migrations.config_from_saved(data, 1) == TrainConfig()
+    assert ckpt_lib.read_meta(ROOT / "pretrained" / "3v3")["format"] == 1
+    _, shipped = marladona.load_checkpoint(ROOT / "pretrained" / "3v3")
+    default = TrainConfig()
+    assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
+        default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
+    assert shipped.env == default.env and shipped.env_params == default.env_params
