@@ -6,9 +6,10 @@ rich progress bar, a summary of the games' events and a top-down PNG with trails
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import time
+from typing import Literal
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,42 @@ import numpy as np
 
 import marladona
 from marladona.config import check_int, check_range
+from marladona.env.params import EnvParams
+
+Policy = Literal["bot", "random", "static"]
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoArgs:
+    """Simulate a batch of games between two scripted teams and draw the first one (no training)."""
+
+    games: int = 64
+    """Games simulated in parallel."""
+    team_size: int = 3
+    """Players per team (1 to 11)."""
+    seconds: float = 30.0
+    """Game time to simulate (s); a game that ends earlier restarts."""
+    blue: Policy = "bot"
+    """Blue's policy: the heuristic bot, uniform random actions, or standing still."""
+    red: Policy = "random"
+    """Red's policy: the heuristic bot, uniform random actions, or standing still."""
+    seed: int = 0
+    """Seed of the games' start positions and of the random actions."""
+    field_level: int = 3
+    """Field level of every game (0: the smallest field; the highest level is the full field)."""
+    out: str = "demo.png"
+    """PNG written with the first game."""
+    json: bool = False
+    """Print the summary as one JSON line (and no progress bar) instead of a table."""
+
+    def __post_init__(self) -> None:
+        check_int("DemoArgs.games", self.games, 1, 1 << 20)
+        check_int("DemoArgs.team_size", self.team_size, 1, 11)
+        check_range("DemoArgs.seconds", self.seconds, 0.0, 3600.0, lo_open=True)
+        check_int("DemoArgs.field_level", self.field_level, 0, EnvParams().num_levels - 1)
+        for side in ("blue", "red"):
+            if getattr(self, side) not in ("bot", "random", "static"):
+                raise ValueError(f"DemoArgs.{side}={getattr(self, side)!r} must be one of bot, random, static")
 
 
 def _policy(name: str):
@@ -24,17 +61,14 @@ def _policy(name: str):
         return lambda obs, key: bot_policy(obs)
     if name == "random":
         return lambda obs, key: jax.random.uniform(key, obs.local.shape[:2] + (5,), minval=-1.0, maxval=1.0)
-    if name == "static":
-        return lambda obs, key: jnp.zeros(obs.local.shape[:2] + (5,))
-    raise ValueError(f"--blue/--red={name!r} must be one of bot, random, static")
+    return lambda obs, key: jnp.zeros(obs.local.shape[:2] + (5,))
 
 
-def run_demo(games: int = 64, team_size: int = 3, seconds: float = 30.0, blue: str = "bot", red: str = "random",
-             seed: int = 0, out: str = "demo.png", field_level: int = 3, quiet: bool = False) -> dict:
-    """Play ``games`` games for ``seconds`` of game time; returns a summary dict and writes ``out``."""
-    check_int("--games", games, 1, 1 << 20)
-    check_int("--team-size", team_size, 1, 11)
-    check_range("--seconds", seconds, 0.0, 3600.0, lo_open=True)
+def run_demo(args: DemoArgs = DemoArgs()) -> dict:
+    """Play ``args.games`` games for ``args.seconds`` of game time; returns a summary dict and writes
+    ``args.out``."""
+    games, team_size, seconds, blue, red = args.games, args.team_size, args.seconds, args.blue, args.red
+    seed, out, field_level, quiet = args.seed, args.out, args.field_level, args.json
     env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=team_size, num_neighbours=5 if team_size >= 5 else 3))
     params = env.default_params.replace(team_size_min=team_size, team_size_max=team_size,
                                         field_level_min=field_level, field_level_max=field_level)
@@ -50,7 +84,7 @@ def run_demo(games: int = 64, team_size: int = 3, seconds: float = 30.0, blue: s
 
     key = jax.random.key(seed)
     key, k0 = jax.random.split(key)
-    state, obs = env.reset(jax.random.split(k0, games), params)
+    state, obs = jax.jit(env.reset)(jax.random.split(k0, games), params)
     steps = int(round(seconds / env.control_dt(params)))
     totals = {"goals": np.zeros(2, int), "games_ended": 0, "passes": np.zeros(2, int),
               "ownership_losses": np.zeros(2, int), "ball_out": 0}
@@ -94,22 +128,10 @@ def run_demo(games: int = 64, team_size: int = 3, seconds: float = 30.0, blue: s
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="marladona demo", description=__doc__,
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    ap.add_argument("--games", type=int, default=64, help="games simulated in parallel")
-    ap.add_argument("--team-size", type=int, default=3, help="players per team (1..11)")
-    ap.add_argument("--seconds", type=float, default=30.0, help="game time to simulate (s)")
-    ap.add_argument("--blue", default="bot", help="blue's policy: bot, random or static")
-    ap.add_argument("--red", default="random", help="red's policy: bot, random or static")
-    ap.add_argument("--seed", type=int, default=0, help="random seed")
-    ap.add_argument("--out", default="demo.png", help="PNG written with the first game")
-    ap.add_argument("--json", action="store_true", help="print the summary as one JSON line")
-    args = ap.parse_args(argv)
-    try:
-        summary = run_demo(args.games, args.team_size, args.seconds, args.blue, args.red, args.seed, args.out,
-                           quiet=args.json)
-    except ValueError as e:
-        ap.error(str(e))
+    import tyro
+
+    args = tyro.cli(DemoArgs, args=argv, prog="marladona demo")
+    summary = run_demo(args)
     if args.json:
         print(json.dumps(summary))
     else:

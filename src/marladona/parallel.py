@@ -28,36 +28,27 @@ _FLAG = "--xla_force_host_platform_device_count"
 BATCH_AXIS = "batch"
 
 
-def _backends_initialized() -> bool:
-    try:
-        from jax._src import xla_bridge
-    except ImportError:  # pragma: no cover - private module moved; assume the worst
-        return True
-    return bool(xla_bridge.backends_are_initialized())
-
-
 def use_host_devices(count: int | None = None) -> int:
     """Make the CPU appear as ``count`` XLA devices (default: the cores this process may run on).
 
     Must be called before JAX runs its first computation; returns the device count that will be used. Raises
     ``RuntimeError`` when JAX is already initialised with a different count and ``ValueError`` for a count
-    below 1. Leaves ``XLA_FLAGS`` alone when it already sets the count (that setting wins and is returned)."""
+    below 1. When ``XLA_FLAGS`` already sets the count, that setting wins and is returned."""
     if count is None:
         count = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise ValueError(f"use_host_devices: count={count!r} must be an integer >= 1")
-    flags = os.environ.get("XLA_FLAGS", "")
-    match = re.search(_FLAG + r"=(\d+)", flags)
-    if _backends_initialized():
+    match = re.search(_FLAG + r"=(\d+)", os.environ.get("XLA_FLAGS", ""))
+    want = int(match.group(1)) if match else count
+    try:
+        jax.config.update("jax_num_cpu_devices", want)  # refused once JAX's backends are initialised
+    except RuntimeError:
         have = len(jax.local_devices(backend="cpu"))
         if have != count:
-            raise RuntimeError(f"use_host_devices({count}) must run before JAX's first computation; JAX is already "
-                               f"running with {have} CPU device(s)")
+            raise RuntimeError(f"use_host_devices({count}) must run before JAX's first computation; JAX is "
+                               f"already running with {have} CPU device(s)") from None
         return have
-    if match:
-        return int(match.group(1))
-    os.environ["XLA_FLAGS"] = f"{flags} {_FLAG}={count}".strip()
-    return count
+    return want
 
 
 def device_mesh(devices: Sequence[Any] | None = None) -> Mesh:
