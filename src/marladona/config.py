@@ -56,7 +56,7 @@ class EnvConfig:
     contact_iterations: int = 1
     """Velocity-solver iterations per substep for the rigid contacts (projected Jacobi). One resolves every
     single contact exactly; coupled ones (the ball squeezed between agents) stay partly resolved at any count
-    that fits a step, and 2 let the ball sink deeper into the agents in play than 1 (docs/fidelity.md)."""
+    that fits a step (docs/fidelity.md, "Coupled contacts")."""
     batch_chunk: int = 512
     """``step`` runs the physics of batches larger than this in chunks of this many games (when it divides the
     batch), which keeps the solver's working set in the CPU cache; the rest of the step runs on the whole batch.

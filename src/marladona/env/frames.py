@@ -35,9 +35,9 @@ def sincos(a: jax.Array) -> tuple[jax.Array, jax.Array]:
     XLA's own are within 4e-8).
 
     Written with multiply-adds and one rounding so that XLA vectorises it: on a CPU, XLA's own ``sin`` and
-    ``cos`` cost about 15x an addition per element and made up a quarter of an environment step (measured in
-    docs/performance.md). The angle is reduced to ``r`` in [-pi/4, pi/4] around the nearest multiple ``k`` of
-    pi/2; the quadrant ``k mod 4`` then picks and signs the two polynomials."""
+    ``cos`` cost many additions per element (figures in docs/performance.md). The angle is reduced to ``r`` in
+    [-pi/4, pi/4] around the nearest multiple ``k`` of pi/2; the quadrant ``k mod 4`` then picks and signs the
+    two polynomials."""
     a = jnp.asarray(a, jnp.float32)
     k = jnp.round(a * np.float32(2.0 / np.pi))
     r = ((a - k * _PIO2[0]) - k * _PIO2[1]) - k * _PIO2[2]
@@ -58,9 +58,9 @@ _TAN_PI_8 = 0.4142135623730950
 def arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
     """``atan2(y, x)`` in single precision, within 3e-7 rad of the exact value (tested), and 0 at the origin.
 
-    Multiply-adds and selects, for the reason given in :func:`sincos` (XLA's own ``atan2`` costs about 45x an
-    addition per element on a CPU). ``|y| / |x|`` or its inverse, whichever is at most 1, is reduced once more
-    around 1 (``(t - 1) / (t + 1)``, offset pi/4) above tan(pi/8); the octant then restores the angle."""
+    Multiply-adds and selects, for the reason given in :func:`sincos` (XLA's own ``atan2`` costs more still).
+    ``|y| / |x|`` or its inverse, whichever is at most 1, is reduced once more around 1 (``(t - 1) / (t + 1)``,
+    offset pi/4) above tan(pi/8); the octant then restores the angle."""
     ax, ay = jnp.abs(x), jnp.abs(y)
     hi, lo = jnp.maximum(ax, ay), jnp.minimum(ax, ay)
     t = lo / jnp.where(hi > 0, hi, 1.0)                          # in [0, 1]

@@ -100,9 +100,9 @@ class EnvParams:
     ball_coupled_mass: float = 27.4
     """Mass (kg) the contact solver gives the ball while two or more of its contacts (agents, walls, posts) are
     touching or close within the substep. Squeezed between heavy bodies, the light ball is a rigid spacer that
-    stops them, which a Jacobi sweep cannot pass on at the ball's own mass: agents overran the squeezed ball by
-    up to 5 cm (docs/fidelity.md, "Coupled contacts"). 5x the agent mass, so that one sweep stops an agent at
-    it. Set it to ``ball_mass`` to turn this off."""
+    stops them, which a Jacobi sweep cannot pass on at the ball's own mass (docs/fidelity.md, "Coupled
+    contacts"). 5x the agent mass, so that one sweep stops an agent at it. Set it to ``ball_mass`` to turn
+    this off."""
     ball_damping_min: float = 0.29
     """Lower bound of the ball's rolling-resistance decay rate (1/s), drawn per game at reset. The public code's
     rolling torque c in (6e-5, 1e-4) N m s on a rolling 0.044 kg ball is this linear decay in (0.29, 0.48)."""

@@ -151,7 +151,7 @@ def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
     The post and the end wall share a row because a disc can never be in reach of both: the end wall stands
     ``wall_margin`` behind the goal line, more than a disc's diameter plus a post and twice the speculative
     margin (:func:`min_wall_margin`, checked by ``EnvParams.validate``). That leaves 2 rows instead of 3 per disc
-    for every substep's set-up and solver iterations (4-5 % of a step)."""
+    for every substep's set-up and solver iterations."""
     sx = jnp.where(px >= 0, 1.0, -1.0)
     sy = jnp.where(py >= 0, 1.0, -1.0)
     pdx = px - sx * geo.hl

@@ -20,7 +20,7 @@ class GameStats:
     ball_out: jax.Array          # [B] int32 times the ball left the field (not through a goal)
     passes: jax.Array            # [B, 2] int32 ownership moved from one teammate to another
     ownership_losses: jax.Array  # [B, 2] int32 ownership moved from this team to the other
-    collisions: jax.Array        # [B, 2] int32 agents entering a collision (agent-agent or post)
+    collisions: jax.Array        # [B, 2] int32 agents entering a collision (agent, post, beyond a goal line)
     owned_steps: jax.Array       # [B, 2] int32 control steps this team owned the ball
 
     @staticmethod
