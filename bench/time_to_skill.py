@@ -131,8 +131,8 @@ def main() -> None:
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
     ap.add_argument("--previous-recipe", action="store_true",
-                    help="the recipe of runs 3-10 in docs/performance.md: a quarter of the games static from the "
-                         "start, one stage (3v3 at the trigger), levels drawn per game")
+                    help="the recipe before static first: a quarter of the games static from the start, one "
+                         "stage (3v3 at the trigger), levels drawn per game")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
