@@ -90,6 +90,9 @@ def test_unknown_formats_are_refused_by_name(tmp_path):
                                                 {"format": 99}))
     with pytest.raises(ValueError, match="config.json: unsupported format 99"):
         load_run_config(run)
+    (run / "config.json").write_text(json.dumps({"format": migrations.FORMAT_VERSION}))
+    with pytest.raises(ValueError, match=f'format {migrations.FORMAT_VERSION} holds its config under "config"'):
+        load_run_config(run)
 
 
 def test_current_configs_and_the_shipped_checkpoint_load_unchanged():

@@ -79,7 +79,10 @@ def read_config_record(data: dict[str, Any], where: str) -> tuple[int, dict[str,
     """``(version, config dict)`` of a parsed ``config.json`` (version 1: the bare config dict)."""
     if "format" not in data:
         return 1, data
-    return check_format(data["format"], where), data["config"]
+    version = check_format(data["format"], where)
+    if not isinstance(data.get("config"), dict):
+        raise ValueError(f"{where}: format {version} holds its config under \"config\"; none found")
+    return version, data["config"]
 
 
 def upgrade_config(config: dict[str, Any], version: int) -> dict[str, Any]:
