@@ -5,7 +5,7 @@ A checkpoint is a directory::
     checkpoint.json      {"format": 2, "iteration": N, "config": <TrainConfig as JSON>}
     policy.msgpack       the network parameters {"actor": ..., "critic": ...}
     train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
-                         observations, RNG key, iteration; what ``--resume`` needs
+                         observations, RNG key, iteration, stage state; what ``--resume`` needs
 
 It is written into a temporary sibling directory and renamed into place, so a crash never leaves a partial
 checkpoint behind; ``checkpoint.json`` is written last inside it. A run directory keeps its checkpoints in
