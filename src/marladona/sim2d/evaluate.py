@@ -7,7 +7,8 @@ sim2d``).
                     half_time_s: float = 15.0, synch: bool = True, fullstate: bool = False,
                     host: str = "127.0.0.1", seed: int = 0, game_timeout_s: float = 600.0,
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
-                    connect_wait: int = 300, capabilities: str = "native") -> dict
+                    connect_wait: int = 300, capabilities: str = "native",
+                    scenario: Scenario | str | None = None, record_dir: str | None = None) -> dict
 
 For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
 placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
@@ -16,6 +17,12 @@ team plays side l (our red); ``blue`` (``bot`` or a checkpoint path) plays side 
 team's process group is terminated. The result counts wins / draws / losses from blue's point of view and
 averages the game metrics. ``capabilities="matched"`` gives the Sim2D team our agents' top speed, acceleration
 and kick speed (see ``serve-sim2d --capabilities``).
+
+``scenario`` (a :class:`marladona.evaluate.scenarios.Scenario` or its name) starts every kick-off of the game
+(each half's and after each goal) as a drop ball instead: the ball at a point drawn from the scenario's box with
+the game's seed, every player (ours and the Sim2D team's) placed as at a training reset
+(:class:`marladona.sim2d.game.GameConfig` ``ball_box``); ``None`` keeps the Sim2D kick-offs. ``record_dir``
+writes each game there as ``game{i}.rcg`` and ``game{i}.json`` (``ServerConfig.record_dir``).
 """
 
 from __future__ import annotations
@@ -27,9 +34,14 @@ import signal
 import subprocess
 import tempfile
 
+from typing import TYPE_CHECKING
+
 from marladona.sim2d.bridge import CAPABILITIES
 from marladona.sim2d.game import GameConfig
 from marladona.sim2d.server import ServerConfig, Sim2DServer
+
+if TYPE_CHECKING:
+    from marladona.evaluate.scenarios import Scenario
 
 WARNING_RE = re.compile(
     r"lost (dash|turn|move|turn_neck|change_view|say|pointto|attentionto)\?|does not match|"
@@ -99,6 +111,8 @@ def run_sim2d_games(
     kick_off_wait: int = 20,
     connect_wait: int = 300,
     capabilities: str = "native",
+    scenario: Scenario | str | None = None,
+    record_dir: str | None = None,
 ) -> dict:
     """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
     docstring).
@@ -114,6 +128,12 @@ def run_sim2d_games(
         raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
     if not team_cmd.strip():
         raise ValueError("team_cmd is empty; give the command that starts the Sim2D team")
+    if isinstance(scenario, str):
+        from marladona.evaluate.scenarios import SCENARIOS
+
+        if scenario not in SCENARIOS:
+            raise ValueError(f"scenario={scenario!r} is not allowed; allowed: {', '.join(SCENARIOS)} or None")
+        scenario = SCENARIOS[scenario]
     log_dir = log_dir or tempfile.mkdtemp(prefix="sim2d-team-")
     os.makedirs(log_dir, exist_ok=True)
     per_game = []
@@ -127,9 +147,11 @@ def run_sim2d_games(
             seed=seed + i,
             kick_off_wait=kick_off_wait,
             connect_wait=connect_wait,
+            ball_box=None if scenario is None else scenario.ball_box,
         )
         cfg = ServerConfig(
-            host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc
+            host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc,
+            record_dir=record_dir, record_name=f"game{i}",
         )
         per_game.append(
             asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))
@@ -159,5 +181,6 @@ def run_sim2d_games(
         "client_warnings": [w for g in per_game for w in g["client_warnings"]][:200],
         "client_lost_kicks": sum(g["client_lost_kicks"] for g in per_game),
         "capabilities": capabilities,
+        "scenario": None if scenario is None else scenario.name,
         "per_game": per_game,
     }

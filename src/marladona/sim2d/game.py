@@ -145,6 +145,35 @@ class GameConfig:
     seed: int = 0
     port: int = 6000
     coach_port: int = 6002
+    ball_box: tuple[float, float, float, float] | None = None
+    """Scenario starts: every kick-off (each half's and after each goal) becomes a drop ball at a position drawn
+    uniformly from this box (x_min, x_max, y_min, y_max; normalised by the half field length / width, blue's
+    frame, as :class:`marladona.evaluate.scenarios.Scenario`), with every player placed as at a training reset.
+    None: Sim2D kick-offs."""
+    spawn_blue: tuple[tuple[float, float, float, float], ...] = ()
+    """Scenario starts: blue's per-slot spawn boxes (normalised, team frame); empty: the training's
+    (``EnvParams.spawn_blue``)."""
+    spawn_red: tuple[tuple[float, float, float, float], ...] = ()
+    """Scenario starts: red's per-slot spawn boxes (normalised, red's team frame); empty: the training's."""
+
+
+def _scenario_spawn(config: GameConfig):
+    """(ball box, blue's boxes, red's boxes) of the scenario starts, the training's player boxes by default."""
+    if config.ball_box is None:
+        return None, (), ()
+    blue, red = config.spawn_blue, config.spawn_red
+    if not blue or not red:
+        from marladona.env.params import EnvParams
+
+        blue, red = blue or EnvParams().spawn_blue, red or EnvParams().spawn_red
+    for name, boxes in (("spawn_blue", blue), ("spawn_red", red)):
+        if len(boxes) < config.team_size:
+            raise ValueError(f"GameConfig.{name} has {len(boxes)} boxes; the team size needs {config.team_size}")
+    from marladona.config import check_range
+
+    for i, v in enumerate(config.ball_box):
+        check_range(f"GameConfig.ball_box[{i}]", v, -1.0, 1.0)
+    return tuple(config.ball_box), tuple(blue), tuple(red)
 
 
 class Game:
@@ -165,8 +194,13 @@ class Game:
                 drop_ball_cycles=config.drop_ball_cycles,
                 kick_off_wait=config.kick_off_wait,
                 connect_wait=config.connect_wait,
+                drop_ball_start=config.ball_box is not None,
             )
         )
+        self._spawn = _scenario_spawn(config)
+        self._spawn_rng = random.Random(f"scenario-{config.seed}")
+        self.starts: list[tuple[float, float]] = []
+        """Ball positions (Sim2D units) of the scenario starts, in order."""
         self.teams: dict[str, str | None] = {"l": None, "r": None}
         self.players: dict[tuple[str, int], Player] = {}
         self.coaches: dict[str, Coach] = {}
@@ -848,9 +882,39 @@ class Game:
             p.b.vx, p.b.vy = k * dx, k * dy
         return res, frozenset(coll), ball_hit
 
+    def _scenario_start(self) -> None:
+        """Place the ball and every player as at a training reset in the scenario (see ``GameConfig.ball_box``);
+        play goes on from there (the referee announced a drop ball)."""
+        rng, (ball_box, blue, red) = self._spawn_rng, self._spawn
+        hl, hw = PITCH_LENGTH / 2, PITCH_WIDTH / 2
+
+        def draw(box, sign: float) -> tuple[float, float]:
+            return sign * rng.uniform(box[0], box[1]) * hl, sign * rng.uniform(box[2], box[3]) * hw
+
+        poses = {}
+        for p in sorted(self.players.values(), key=lambda q: (q.side, q.unum)):
+            box = (blue if p.side == "r" else red)[p.unum - 1]
+            x, y = draw(box, SIDE_SIGN[p.side])
+            lim = self.ptype.player_size
+            p.b.x, p.b.y = max(-hl + lim, min(hl - lim, x)), max(-hw + lim, min(hw - lim, y))
+            p.b.vx = p.b.vy = p.b.ax = p.b.ay = 0.0
+            p.b.body = rng.uniform(-180.0, 180.0)
+        bx, by = draw(ball_box, SIDE_SIGN["r"])  # the box is in blue's frame; blue plays side r
+        self.world.set_ball(bx, by)
+        self.holder, self.last_touch = None, None
+        for p in self.players.values():
+            self._off_the_ball(p)
+            poses[p.slot] = (p.b.x, p.b.y, p.b.body)
+        if poses:
+            self.world.set_poses(poses)
+        self.starts.append((bx, by))
+
     def _mode_changed(self, before: str) -> None:
         mode = self.referee.mode
         self.placed_ball = None
+        if mode == "play_on" and before in ("before_kick_off", "goal_l", "goal_r"):
+            self._scenario_start()
+            return
         if mode in ("goal_l", "goal_r", "before_kick_off"):
             self._place_for_kick_off()
             self.world.set_ball(0.0, 0.0)
@@ -955,5 +1019,6 @@ class Game:
             "duration_cycles": ref.time,
             "duration_s": ref.time * self.world.scales.cycle_s,
             "play_cycles": self.stats["play_cycles"],
+            "starts": [list(b) for b in self.starts],
             **self.world.summary_extra(),
         }

@@ -38,6 +38,9 @@ class RefereeConfig:
     """Cycles in before_kick_off, once every expected player is connected, before the automatic kick-off."""
     connect_wait: int = 300
     """Cycles in before_kick_off after the first connection before kicking off without a full team."""
+    drop_ball_start: bool = False
+    """Every kick-off is a drop ball instead (announced ``drop_ball``, then ``play_on``): the scenario starts of
+    :class:`marladona.sim2d.game.GameConfig` (``ball_box``)."""
 
 
 class Referee:
@@ -89,6 +92,10 @@ class Referee:
 
     def kick_off(self, side: str | None = None) -> None:
         if self.mode != "before_kick_off":
+            return
+        if self.config.drop_ball_start:
+            self.announcements.append("drop_ball")
+            self._set("play_on")
             return
         if side is None:
             side = self.first_kick_off if self.half % 2 == 1 else other(self.first_kick_off)

@@ -67,6 +67,12 @@ class ServerConfig:
     """``native`` or ``matched``: the Sim2D players' movement and kick parameters (see
     :func:`bridge.matched_capabilities`)."""
     verbose: bool = False
+    record_dir: str | None = None
+    """Write the game to this directory when it is over: an rcssserver game log ``RECORD_NAME.rcg``
+    (:func:`marladona.sim2d.rcg.write_rcg`, Sim2D scale) and our replay ``RECORD_NAME.json``
+    (:mod:`marladona.viz.replay`, world frame); one frame per cycle from the first kick-off on."""
+    record_name: str = "game"
+    """File name (without extension) of the recorded game."""
     game: GameConfig = field(default_factory=GameConfig)
 
 
@@ -197,6 +203,9 @@ class Sim2DServer:
         self._log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self._init_ep: _Endpoint | None = None
         self._coach_ep: _Endpoint | None = None
+        self.frames: list[tuple[list, tuple, tuple]] = []
+        """Recorded cycles (``record_dir``): (poses of every slot, ball (x, y), score (blue, red)), Sim2D
+        units."""
 
     # ---- sockets ------------------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -538,6 +547,9 @@ class Sim2DServer:
             g.step()
             if t0 is None and not g.referee.dead:
                 t0, play_cycles0 = time.perf_counter(), g.cycles
+            if cfg.record_dir is not None and t0 is not None:
+                ref = g.referee
+                self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"])))
             self._send_sensors()
             if g.referee.over:
                 over_cycles += 1
@@ -573,7 +585,42 @@ class Sim2DServer:
         summary["cycles_per_s"] = self.cycles_per_s
         summary["dropped_datagrams"] = self.dropped
         summary["missed_cycles"] = self.missed
+        if cfg.record_dir is not None and self.frames:
+            summary.update(self.write_record())
         return summary
+
+    def replay(self) -> dict:
+        """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres); a side's players
+        are uniform numbers 1 to the highest that joined."""
+        from marladona.viz.replay import FORMAT, VERSION
+
+        g, w = self.game, self.world
+        sc = w.scales
+        m = g.config.team_size
+        counts = [max([u for (side, u) in g.players if side == s] or [0]) for s in ("r", "l")]
+        slots = list(range(counts[0])) + list(range(m, m + counts[1]))
+        pose = [[[*sc.pos_to_ours(*poses[s][:2]), sc.yaw_to_ours(poses[s][2])] for s in slots]
+                for poses, _, _ in self.frames]
+        return {
+            "format": FORMAT, "version": VERSION, "dt": sc.cycle_s, "frames": len(self.frames),
+            "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length, "half_width": bridge.PITCH_WIDTH / 2 / sc.length,
+                      "half_goal_width": bridge.GOAL_WIDTH / 2 / sc.length, "wall_margin": 0.0},
+            "agent_radius": g.ptype.player_size / sc.length, "ball_radius": g.model.ball_size / sc.length,
+            "team_size": counts, "teams": {"blue": g.teams["r"] or "blue", "red": g.teams["l"] or "red"},
+            "pose": pose, "ball": [list(sc.pos_to_ours(*b)) for _, b, _ in self.frames],
+            "score": [list(s) for _, _, s in self.frames], "events": [],
+        }
+
+    def write_record(self) -> dict:
+        """Write the recorded game (``ServerConfig.record_dir``); returns ``{"rcg": path, "replay": path}``."""
+        from marladona.sim2d.rcg import write_rcg
+        from marladona.viz.replay import save_replay
+
+        cfg = self.config
+        os.makedirs(cfg.record_dir, exist_ok=True)
+        base = os.path.join(cfg.record_dir, cfg.record_name)
+        replay = self.replay()
+        return {"rcg": write_rcg(base + ".rcg", replay, self.world.scales), "replay": save_replay(base + ".json", replay)}
 
 
 # ------------------------------------------------------------------------------------------------------------

@@ -1,0 +1,103 @@
+"""Sim2D games in the evaluation scenarios (drop-ball starts at a ball drawn from the scenario's box, players as
+at a training reset) and served games recorded as .rcg logs and replays.
+
+A scripted test client plays red in the kinematic world with fullstate on; blue stands still.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from test_sim2d_client import Client, ServerThread, kinematic_config
+
+from marladona.env.params import EnvParams
+from marladona.evaluate.scenarios import SCENARIOS
+from marladona.sim2d.bridge import PITCH_LENGTH, PITCH_WIDTH, Scales
+from marladona.sim2d.rcg import read_rcg
+from marladona.viz.replay import load_replay
+
+_FS = re.compile(r"\(fullstate (\d+) .*?\(\(b\) ([-\d.e]+) ([-\d.e]+)")
+_FS_ME = re.compile(r"\(\(p l 1(?: g)? \d+\) ([-\d.e]+) ([-\d.e]+)")
+
+
+def _play(scenario: str, seed: int, record_dir=None) -> tuple[dict, list[str], dict[int, tuple]]:
+    """One game of 2 halves of 1 s; the client dashes ahead. Returns the summary, the referee messages it heard
+    and the fullstate (ball x, y, own x, y) per game time."""
+    cfg = kinematic_config(team_size=1, half_time_s=1.0, kick_off_wait=2, fullstate=True, seed=seed,
+                           ball_box=SCENARIOS[scenario].ball_box)
+    if record_dir is not None:
+        cfg.record_dir, cfg.record_name = str(record_dir), f"{scenario}{seed}"
+    st = ServerThread(cfg).start()
+    c = Client(st.port)
+    referee, seen = [], {}
+    try:
+        c.init("Red", 18)
+        while st.thread.is_alive():
+            try:
+                msgs = c.think("(dash 60)(turn 5)", timeout=2.0)
+            except (AssertionError, OSError):
+                break
+            referee += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            if "time_up" in referee:
+                break
+            for m in msgs:
+                fs, me = _FS.match(m), _FS_ME.search(m)
+                if fs and me:
+                    seen[int(fs.group(1))] = tuple(float(v) for v in (*fs.groups()[1:], *me.groups()))
+    finally:
+        c.close()
+        st.stop()
+    assert st.result is not None, st.error
+    return st.result, referee, seen
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_scenario_starts_place_the_ball_in_the_box(scenario):
+    box = SCENARIOS[scenario].ball_box
+    starts, first = [], None
+    for seed in range(3):
+        summary, referee, _ = _play(scenario, seed)
+        first = first or summary["starts"]
+        assert summary["duration_cycles"] == 20  # both halves were played
+        assert not any(r.startswith("kick_off") for r in referee)
+        assert referee[:2] == ["drop_ball", "play_on"]
+        starts += summary["starts"]
+    assert len(starts) >= 6  # each half of each game starts from the scenario
+    # Sim2D -> blue's normalised frame: blue plays side r (a point reflection)
+    xn = -np.array(starts)[:, 0] / (PITCH_LENGTH / 2)
+    yn = -np.array(starts)[:, 1] / (PITCH_WIDTH / 2)
+    assert np.all((xn >= box[0]) & (xn <= box[1]) & (yn >= box[2]) & (yn <= box[3])), (xn, yn)
+    assert len({round(x, 6) for x in xn}) == len(xn)  # a new draw at every start
+    assert _play(scenario, 0)[0]["starts"] == first  # same seed, same starts
+
+
+def test_scenario_start_places_the_players_as_in_training():
+    summary, _, seen = _play("equal", 5)
+    x, y = seen[0][2:]  # the last fullstate at time 0 follows the drop ball: the player where it was placed
+    box = EnvParams().spawn_red[0]  # red is side l; its team frame is Sim2D's
+    step = 1.5  # moved off the ball at most
+    assert box[0] * PITCH_LENGTH / 2 - step <= x <= box[1] * PITCH_LENGTH / 2 + step
+    assert box[2] * PITCH_WIDTH / 2 - step <= y <= box[3] * PITCH_WIDTH / 2 + step
+
+
+def test_served_game_is_recorded_as_rcg_and_replay(tmp_path):
+    summary, _, seen = _play("defensive", 1, record_dir=tmp_path)
+    assert summary["rcg"] == str(tmp_path / "defensive1.rcg")
+    log = read_rcg(summary["rcg"])
+    assert log["teams"] == ("Red", "MARLadona")
+    assert sorted(log["players"]) == [("l", 1), ("r", 1)]
+    # the log's ball and red player match the fullstate the server sent: one frame per cycle from the first
+    # start on, frame i at game time i in the first half (the clock stands still at half time)
+    assert len(log["time"]) > 20
+    for i in range(10):
+        np.testing.assert_allclose(log["ball"][i], seen[i][:2], atol=2e-3)
+        np.testing.assert_allclose(log["players"][("l", 1)][i, :2], seen[i][2:], atol=2e-3)
+    assert np.ptp(log["players"][("l", 1)][:10, 0]) > 1.0  # the client moved
+    # the first frame's ball is the scenario start; the replay holds the same game in our world frame
+    np.testing.assert_allclose(log["ball"][0], summary["starts"][0], atol=1e-3)
+    replay = load_replay(summary["replay"])
+    assert replay["frames"] == len(log["time"]) and replay["team_size"] == [1, 1]
+    ours = read_rcg(summary["rcg"], scales=Scales())
+    np.testing.assert_allclose(ours["ball"], replay["ball"], atol=1e-4)
