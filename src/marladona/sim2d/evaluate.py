@@ -33,7 +33,6 @@ import re
 import signal
 import subprocess
 import tempfile
-
 from typing import TYPE_CHECKING
 
 from marladona.sim2d.bridge import CAPABILITIES

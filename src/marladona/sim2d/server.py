@@ -603,7 +603,8 @@ class Sim2DServer:
                 for poses, _, _ in self.frames]
         return {
             "format": FORMAT, "version": VERSION, "dt": sc.cycle_s, "frames": len(self.frames),
-            "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length, "half_width": bridge.PITCH_WIDTH / 2 / sc.length,
+            "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length,
+                      "half_width": bridge.PITCH_WIDTH / 2 / sc.length,
                       "half_goal_width": bridge.GOAL_WIDTH / 2 / sc.length, "wall_margin": 0.0},
             "agent_radius": g.ptype.player_size / sc.length, "ball_radius": g.model.ball_size / sc.length,
             "team_size": counts, "teams": {"blue": g.teams["r"] or "blue", "red": g.teams["l"] or "red"},
@@ -620,7 +621,8 @@ class Sim2DServer:
         os.makedirs(cfg.record_dir, exist_ok=True)
         base = os.path.join(cfg.record_dir, cfg.record_name)
         replay = self.replay()
-        return {"rcg": write_rcg(base + ".rcg", replay, self.world.scales), "replay": save_replay(base + ".json", replay)}
+        return {"rcg": write_rcg(base + ".rcg", replay, self.world.scales),
+                "replay": save_replay(base + ".json", replay)}
 
 
 # ------------------------------------------------------------------------------------------------------------
