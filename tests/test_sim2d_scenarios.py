@@ -101,3 +101,47 @@ def test_served_game_is_recorded_as_rcg_and_replay(tmp_path):
     assert replay["frames"] == len(log["time"]) and replay["team_size"] == [1, 1]
     ours = read_rcg(summary["rcg"], scales=Scales())
     np.testing.assert_allclose(ours["ball"], replay["ball"], atol=1e-4)
+
+
+def _scripted_games(monkeypatch, calls: list[dict]) -> None:
+    """``run_sim2d_games`` as ``marladona evaluate`` calls it, but in the kinematic world with blue idle and
+    halves of 1 s (the games are real, the world cheap); ``calls`` collects the arguments."""
+    import marladona.sim2d.evaluate as sim2d_evaluate
+
+    real = sim2d_evaluate.run_sim2d_games
+
+    def games(team_cmd, games=1, **kw):
+        calls.append(dict(kw, games=games))
+        kw.update(blue="idle", world="kinematic", half_time_s=1.0, kick_off_wait=2, team_size=1)
+        return real(team_cmd, games, **kw)
+
+    monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", games)
+
+
+def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, monkeypatch):
+    import json
+    import os
+    import sys
+
+    from marladona.cli import main
+
+    calls: list[dict] = []
+    _scripted_games(monkeypatch, calls)
+    team = f"'{sys.executable}' '{os.path.join(os.path.dirname(__file__), 'sim2d_scripted_team.py')}' {{port}} 1"
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--checkpoint", "pretrained/3v3", "--scenarios", "all", "--opponents", "sim2d",
+                 "--sim2d-team-cmd", team, "--sim2d-games", "1", "--sim2d-capabilities", "matched",
+                 "--sim2d-record", "--out", str(out)]) == 0
+    assert [c["scenario"].name for c in calls] == ["offensive", "equal", "defensive"]
+    assert {c["capabilities"] for c in calls} == {"matched"} and {c["blue"] for c in calls} == {"pretrained/3v3"}
+    report = json.loads((out / "results.json").read_text())
+    assert [c["scenario"] for c in report["cells"]] == ["offensive", "equal", "defensive"]
+    assert all(c["capabilities"] == "matched" and c["games"] == 1 for c in report["cells"])
+    assert report["sim2d_capabilities"] == "matched"
+    for name, scen in SCENARIOS.items():
+        log = read_rcg(out / "sim2d" / name / "game0.rcg")
+        assert log["teams"] == ("Scripted", "MARLadona") and len(log["time"]) > 20
+        xn, yn = -log["ball"][0] / np.array([PITCH_LENGTH / 2, PITCH_WIDTH / 2])  # blue's frame
+        box = scen.ball_box
+        assert box[0] <= xn <= box[1] and box[2] <= yn <= box[3]
+        assert (out / "sim2d" / name / "game0.json").is_file()

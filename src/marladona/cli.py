@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import sys
 from typing import Literal
 
@@ -35,8 +36,8 @@ class EvaluateArgs:
     """Comma-separated scenarios (ball spawn): offensive (deep in blue's half), equal (centre), defensive (deep in
     red's half), or all."""
     opponents: str = "bot"
-    """Comma-separated red teams: bot, static, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; plays
-    the equal scenario from the Sim2D kick-off) or checkpoint directories. --opponent is the same option."""
+    """Comma-separated red teams: bot, static, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; every
+    kick-off becomes a drop ball in the scenario) or checkpoint directories. --opponent is the same option."""
     games: int = 100
     """Games per scenario and opponent."""
     seed: int = 0
@@ -49,6 +50,12 @@ class EvaluateArgs:
     """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
     sim2d_games: int | None = None
     """Games against the Sim2D team (default: --games)."""
+    sim2d_capabilities: Literal["native", "matched"] = "native"
+    """Opponent sim2d: its players' movement and kick: 'native' (rcssserver's parameters) or 'matched' (our
+    agents' top speed, acceleration and kick speed); recorded in each sim2d cell of results.json."""
+    sim2d_record: bool = False
+    """Opponent sim2d: also write each game as an rcssserver log and a replay, OUT/sim2d/SCENARIO/game{i}.rcg and
+    .json (needs --out)."""
     out: str = ""
     """Directory for results.json, results.md, figure.png and figure.svg (empty: write nothing)."""
     json: bool = False
@@ -62,6 +69,8 @@ class EvaluateArgs:
             raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
         if "sim2d" in [o.strip() for o in self.opponents.split(",")] and not self.sim2d_team_cmd.strip():
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
+        if self.sim2d_record and not self.out:
+            raise ValueError("EvaluateArgs.sim2d_record needs --out (the directory the games are written to)")
 
 
 def _train(argv: list[str]) -> int:
@@ -132,7 +141,9 @@ def _evaluate(argv: list[str]) -> int:
 
         report = run_evaluation(args.checkpoint, scenarios, opponents, team_size=args.team_size, games=args.games,
                                 seed=args.seed, field_level=args.field_level, sim2d_team_cmd=args.sim2d_team_cmd,
-                                sim2d_games=args.sim2d_games, progress=progress)
+                                sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
+                                sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
+                                progress=progress)
     if args.out:
         files = write_report(report, args.out)
     if args.json:

@@ -2,8 +2,9 @@
 the paper's Fig. 7 (``figure.png``, ``figure.svg``: rows of metrics, columns of scenarios, one bar colour per
 opponent, 95 % intervals as error bars).
 
-Sim2D games start from the Sim2D kick-off (the ball at the centre spot) and are played through
-:func:`marladona.sim2d.evaluate.run_sim2d_games`; they fill the ``equal`` column only.
+Sim2D games are played through :func:`marladona.sim2d.evaluate.run_sim2d_games` in every scenario: each
+kick-off becomes a drop ball at a ball drawn from the scenario's box, the players placed as at a training reset.
+Their cells record the Sim2D team's ``capabilities`` (``native`` or ``matched``).
 """
 
 from __future__ import annotations
@@ -31,27 +32,35 @@ COLOURS = ("#1f5fbf", "#e08a1e", "#3a9b3a", "#c8282d", "#7b4fb0", "#555555")
 """Bar colour of each opponent, in the order given."""
 
 
-def cell(scenario: str, opponent: str, results: GameResults) -> dict[str, Any]:
-    """One (scenario, opponent) entry of ``results.json``: outcome counts and every metric's estimate."""
-    return {"scenario": scenario, "opponent": opponent, **outcome_counts(results),
+def cell(scenario: str, opponent: str, results: GameResults, **extra: Any) -> dict[str, Any]:
+    """One (scenario, opponent) entry of ``results.json``: outcome counts, every metric's estimate and
+    ``extra`` (e.g. a Sim2D cell's ``capabilities``)."""
+    return {"scenario": scenario, "opponent": opponent, **extra, **outcome_counts(results),
             "metrics": {k: v.as_dict() for k, v in summarize(results).items()}}
 
 
-def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int) -> GameResults:
-    """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, as :class:`GameResults`."""
+def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int,
+                  scenario: Scenario | None = None, capabilities: str = "native",
+                  record_dir: str | None = None) -> GameResults:
+    """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, in ``scenario``, as
+    :class:`GameResults` (``record_dir``: each game's ``.rcg`` and replay there)."""
     from marladona.sim2d.evaluate import run_sim2d_games
 
-    out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed)
+    out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed, scenario=scenario,
+                          capabilities=capabilities, record_dir=record_dir)
     return GameResults.from_sim2d(out["per_game"])
 
 
 def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Sequence[Opponent], *,
                    team_size: int | None = None, games: int = 100, seed: int = 0, field_level: int | None = None,
-                   sim2d_team_cmd: str = "", sim2d_games: int | None = None, play: PlayConfig = PlayConfig(),
+                   sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
+                   sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Play every (scenario, opponent) cell and return the ``results.json`` content (every number).
 
-    ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes)."""
+    ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes),
+    ``sim2d_capabilities`` the Sim2D team's movement and kick (``native`` or ``matched``), ``sim2d_record_dir``
+    a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``)."""
     from marladona.train.checkpoint import load_checkpoint
 
     params, config = load_checkpoint(checkpoint)
@@ -62,18 +71,20 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
             if progress is not None:
                 progress(f"{scen.name} vs {opp.name}")
             if opp.kind == "sim2d":
-                if scen.name != "equal":
-                    continue
                 if not sim2d_team_cmd.strip():
                     raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
-                res = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed)
-            else:
-                res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
-                                 team_size=size, scenario=scen, play=play)
+                record = None if sim2d_record_dir is None else os.path.join(sim2d_record_dir, scen.name)
+                res = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed, scen,
+                                    sim2d_capabilities, record)
+                cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities))
+                continue
+            res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
+                             team_size=size, scenario=scen, play=play)
             cells.append(cell(scen.name, opp.name, res))
     return {
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
+        "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
         "field_level": field_level, "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
         "opponents": [o.name for o in opponents], "cells": cells,
