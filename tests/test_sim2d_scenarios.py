@@ -145,3 +145,13 @@ def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, 
         box = scen.ball_box
         assert box[0] <= xn <= box[1] and box[2] <= yn <= box[3]
         assert (out / "sim2d" / name / "game0.json").is_file()
+
+
+def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
+    from marladona.sim2d.server import parse_args
+
+    cfg = parse_args(["--scenario", "defensive", "--record-dir", str(tmp_path)]).server_config()
+    assert cfg.game.ball_box == SCENARIOS["defensive"].ball_box and cfg.record_dir == str(tmp_path)
+    assert parse_args([]).server_config().game.ball_box is None  # Sim2D kick-offs by default
+    with pytest.raises(SystemExit):
+        parse_args(["--scenario", "corner"])

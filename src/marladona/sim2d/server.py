@@ -685,6 +685,11 @@ class ServeArgs:
     """Seconds of our game per Sim2D cycle."""
     seed: int = 0
     """Random seed."""
+    scenario: Literal["kick_off", "offensive", "equal", "defensive"] = "kick_off"
+    """How play starts: 'kick_off' (Sim2D kick-offs) or an evaluation scenario: every kick-off becomes a drop
+    ball at a ball drawn from the scenario's box, every player placed as at a training reset."""
+    record_dir: str | None = None
+    """Write the game to this directory as an rcssserver log (game.rcg) and a replay (game.json)."""
     summary_json: str | None = None
     """Also write the JSON summary to this file."""
     verbose: bool = False
@@ -734,6 +739,7 @@ class ServeArgs:
             connect_wait=self.connect_wait,
             game_over_wait=self.game_over_wait,
             seed=self.seed,
+            ball_box=None if self.scenario == "kick_off" else _scenario_box(self.scenario),
         )
         return ServerConfig(
             host=self.host,
@@ -747,8 +753,15 @@ class ServeArgs:
             noise=not self.no_noise,
             capabilities=self.capabilities,
             verbose=self.verbose,
+            record_dir=self.record_dir,
             game=g,
         )
+
+
+def _scenario_box(name: str) -> tuple[float, float, float, float]:
+    from marladona.evaluate.scenarios import SCENARIOS
+
+    return SCENARIOS[name].ball_box
 
 
 def _option(field_name: str) -> str:

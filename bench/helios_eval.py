@@ -1,0 +1,135 @@
+"""A checkpoint against HELIOS (helios-base) on our Sim2D server: the three scenarios, at native and at matched
+capabilities.
+
+Our checkpoint plays blue (side r), HELIOS red (side l), 3v3 by default, in synch mode. Every kick-off of a game
+is a scenario start (:func:`marladona.sim2d.evaluate.run_sim2d_games` with ``scenario``): the ball drawn from
+the scenario's box, every player placed as at a training reset. ``native`` gives the HELIOS players
+rcssserver's movement and kick parameters, ``matched`` our agents' top speed, acceleration and kick speed. Game
+``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions.
+
+Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
+goals), then a final JSON line ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership",
+"opponent_ownership", ..., "scenarios": {"offensive": {...}, ...}}, "matched": {...}}, ...}`` (W / D / L and
+ownership in %, from blue's point of view).
+
+Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
+``sample_player``; exits with status 2 naming it otherwise.
+
+    python bench/helios_eval.py [--checkpoint pretrained/3v3] [--games 20] [--half-time 15] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+MODES = ("native", "matched")
+
+
+def _helios_dir(arg: str | None) -> str | None:
+    d = arg or os.environ.get("MARLADONA_HELIOS_DIR", "")
+    ok = d and os.path.isfile(os.path.join(d, "start.sh")) and os.path.isfile(os.path.join(d, "sample_player"))
+    return d if ok else None
+
+
+def _stats(per_game: list[dict]) -> dict:
+    """W / D / L and ownership (%) of both teams, goals per game, from blue's point of view."""
+    from marladona.evaluate.metrics import GameResults, outcome_counts
+
+    res = GameResults.from_sim2d(per_game)
+    c = outcome_counts(res)
+    n = c["games"]
+    return {
+        "games": n,
+        "win": 100.0 * c["win"] / n, "draw": 100.0 * c["draw"] / n, "loss": 100.0 * c["loss"] / n,
+        "ownership": 100.0 * float(res.ownership[:, 0].mean()),
+        "opponent_ownership": 100.0 * float(res.ownership[:, 1].mean()),
+        "goals_for": c["goals_for"] / n, "goals_against": c["goals_against"] / n,
+        "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
+        "timed_out": sum(1 for g in per_game if g.get("timed_out")),
+    }
+
+
+def _row(label: str, s: dict) -> str:
+    return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {s['ownership']:.0f}"
+            f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--checkpoint", default="pretrained/3v3", help="checkpoint (blue) (default: pretrained/3v3)")
+    ap.add_argument("--games", type=int, default=20,
+                    help="games per scenario and mode (default 20: 60 per mode over the three scenarios)")
+    ap.add_argument("--scenarios", default="all", help="comma-separated scenarios or all (default: all)")
+    ap.add_argument("--modes", default=",".join(MODES), help="comma-separated capabilities: native, matched")
+    ap.add_argument("--team-size", type=int, default=3, help="players per team (default 3)")
+    ap.add_argument("--half-time", type=float, default=15.0, help="seconds per half (default 15)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of game 0 of each scenario (default 0)")
+    ap.add_argument("--helios-dir", default=None, help="helios-base directory (default: $MARLADONA_HELIOS_DIR)")
+    ap.add_argument("--game-timeout", type=float, default=600.0, help="wall seconds per game at most")
+    ap.add_argument("--out", default=None, help="write every game as MODE/SCENARIO/game{i}.rcg and .json here")
+    a = ap.parse_args(argv)
+    if a.games < 1:
+        ap.error(f"--games={a.games} is out of range; allowed >= 1")
+    if not 1 <= a.team_size <= 11:
+        ap.error(f"--team-size={a.team_size} is out of range; allowed 1..11")
+    modes = [m.strip() for m in a.modes.split(",") if m.strip()]
+    if not modes or any(m not in MODES for m in modes):
+        ap.error(f"--modes={a.modes!r}: allowed a list of {', '.join(MODES)}")
+    helios = _helios_dir(a.helios_dir)
+    if helios is None:
+        print("helios_eval: HELIOS not found: set MARLADONA_HELIOS_DIR (or --helios-dir) to a built helios-base "
+              "directory holding start.sh and sample_player", file=sys.stderr)
+        return 2
+    from marladona.evaluate.scenarios import parse_scenarios
+    from marladona.sim2d.evaluate import run_sim2d_games
+
+    try:
+        scenarios = parse_scenarios(a.scenarios)
+    except ValueError as e:
+        ap.error(str(e))
+    cmd = f"cd '{helios}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
+    total = len(modes) * len(scenarios) * a.games
+    done, t0 = 0, time.perf_counter()
+    per: dict[str, dict[str, list[dict]]] = {m: {s.name: [] for s in scenarios} for m in modes}
+    for mode in modes:
+        for scen in scenarios:
+            for i in range(a.games):
+                record = None if a.out is None else os.path.join(a.out, mode, scen.name)
+                r = run_sim2d_games(cmd, 1, blue=a.checkpoint, team_size=a.team_size, half_time_s=a.half_time,
+                                    seed=a.seed + i, game_timeout_s=a.game_timeout, capabilities=mode,
+                                    scenario=scen, record_dir=record)
+                g = r["per_game"][0]
+                if record is not None:  # one game per call: name it by its index in the scenario
+                    for ext in ("rcg", "json"):
+                        os.replace(os.path.join(record, f"game0.{ext}"), os.path.join(record, f"game{i}.{ext}"))
+                per[mode][scen.name].append(g)
+                done += 1
+                print(f"[{done}/{total}] {mode} {scen.name} game {i}: MARLadona {g['score']['r']} - "
+                      f"{g['score']['l']} HELIOS, ownership {100 * g['blue']['ownership']:.0f} / "
+                      f"{100 * g['red']['ownership']:.0f} %, {g['cycles_per_s'] or 0:.0f} cycles/s, "
+                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+    out = {"checkpoint": a.checkpoint, "team_size": a.team_size, "half_time_s": a.half_time,
+           "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
+    print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, halves of {a.half_time:g} s; "
+          "W / D / L and ownership in % (ours / HELIOS), goals per game")
+    print("| mode / scenario | games | win | draw | loss | own | HELIOS own | goals for | goals against |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for mode in modes:
+        games = [g for gs in per[mode].values() for g in gs]
+        s = _stats(games)
+        s["scenarios"] = {name: _stats(gs) for name, gs in per[mode].items()}
+        for name, ss in s["scenarios"].items():
+            print(_row(f"{mode} / {name}", ss))
+        print(_row(f"**{mode}**", s))
+        out["modes"][mode] = s
+    out["wall_s"] = round(time.perf_counter() - t0, 1)
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
