@@ -23,6 +23,7 @@ def test_rcg_round_trip_at_sim2d_scale(tmp_path):
     assert lines[0] == "ULG5" and lines[1].startswith("(server_param ")
     assert sum(ln.startswith("(show ") for ln in lines) == 20
     assert "(team 0 bot our_team 0 0)" in lines
+    assert "(playmode 1 play_on)" in lines and "(pm 3)" in lines[-1]  # rcssserver's id of play_on
     assert all(ln.count("((l ") == 11 and ln.count("((r ") == 11 for ln in lines if ln.startswith("(show "))
     sim = read_rcg(path)
     assert sorted(sim["players"]) == [("l", 1), ("l", 2), ("l", 3), ("r", 1), ("r", 2), ("r", 3)]  # enabled only
@@ -54,3 +55,4 @@ def test_librcsc_reads_our_rcg(tmp_path):
     out = subprocess.run([RCG2TXT, path], capture_output=True, text=True, timeout=60, env=env)
     assert "error" not in out.stderr + out.stdout
     assert out.stdout.count("(Info ") == 5 and out.stdout.count("(player r 2 ") == 5
+    assert out.stdout.count(" play_on ") == 5  # librcsc reads our play mode

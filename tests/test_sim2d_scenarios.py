@@ -95,6 +95,9 @@ def test_served_game_is_recorded_as_rcg_and_replay(tmp_path):
         np.testing.assert_allclose(log["ball"][i], seen[i][:2], atol=2e-3)
         np.testing.assert_allclose(log["players"][("l", 1)][i, :2], seen[i][2:], atol=2e-3)
     assert np.ptp(log["players"][("l", 1)][:10, 0]) > 1.0  # the client moved
+    # the play modes as served: play_on from the start, before_kick_off at half time, time_over at the end
+    modes = log["playmode"]
+    assert modes[0] == "play_on" and modes[-1] == "time_over" and "before_kick_off" in modes[10:]
     # the first frame's ball is the scenario start; the replay holds the same game in our world frame
     np.testing.assert_allclose(log["ball"][0], summary["starts"][0], atol=1e-3)
     replay = load_replay(summary["replay"])

@@ -203,9 +203,9 @@ class Sim2DServer:
         self._log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self._init_ep: _Endpoint | None = None
         self._coach_ep: _Endpoint | None = None
-        self.frames: list[tuple[list, tuple, tuple]] = []
-        """Recorded cycles (``record_dir``): (poses of every slot, ball (x, y), score (blue, red)), Sim2D
-        units."""
+        self.frames: list[tuple[list, tuple, tuple, str]] = []
+        """Recorded cycles (``record_dir``): (poses of every slot, ball (x, y), score (blue, red), play mode),
+        Sim2D units."""
 
     # ---- sockets ------------------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -549,7 +549,8 @@ class Sim2DServer:
                 t0, play_cycles0 = time.perf_counter(), g.cycles
             if cfg.record_dir is not None and t0 is not None:
                 ref = g.referee
-                self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"])))
+                self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"]),
+                                    ref.mode))
             self._send_sensors()
             if g.referee.over:
                 over_cycles += 1
@@ -590,8 +591,8 @@ class Sim2DServer:
         return summary
 
     def replay(self) -> dict:
-        """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres); a side's players
-        are uniform numbers 1 to the highest that joined."""
+        """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres, with the play mode
+        of each frame as ``"playmode"``); a side's players are uniform numbers 1 to the highest that joined."""
         from marladona.viz.replay import FORMAT, VERSION
 
         g, w = self.game, self.world
@@ -600,7 +601,7 @@ class Sim2DServer:
         counts = [max([u for (side, u) in g.players if side == s] or [0]) for s in ("r", "l")]
         slots = list(range(counts[0])) + list(range(m, m + counts[1]))
         pose = [[[*sc.pos_to_ours(*poses[s][:2]), sc.yaw_to_ours(poses[s][2])] for s in slots]
-                for poses, _, _ in self.frames]
+                for poses, *_ in self.frames]
         return {
             "format": FORMAT, "version": VERSION, "dt": sc.cycle_s, "frames": len(self.frames),
             "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length,
@@ -608,8 +609,8 @@ class Sim2DServer:
                       "half_goal_width": bridge.GOAL_WIDTH / 2 / sc.length, "wall_margin": 0.0},
             "agent_radius": g.ptype.player_size / sc.length, "ball_radius": g.model.ball_size / sc.length,
             "team_size": counts, "teams": {"blue": g.teams["r"] or "blue", "red": g.teams["l"] or "red"},
-            "pose": pose, "ball": [list(sc.pos_to_ours(*b)) for _, b, _ in self.frames],
-            "score": [list(s) for _, _, s in self.frames], "events": [],
+            "pose": pose, "ball": [list(sc.pos_to_ours(*f[1])) for f in self.frames],
+            "score": [list(f[2]) for f in self.frames], "playmode": [f[3] for f in self.frames], "events": [],
         }
 
     def write_record(self) -> dict:
