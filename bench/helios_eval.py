@@ -44,10 +44,11 @@ def _stats(per_game: list[dict]) -> dict:
     n = c["games"]
     return {
         "games": n,
-        "win": 100.0 * c["win"] / n, "draw": 100.0 * c["draw"] / n, "loss": 100.0 * c["loss"] / n,
-        "ownership": 100.0 * float(res.ownership[:, 0].mean()),
-        "opponent_ownership": 100.0 * float(res.ownership[:, 1].mean()),
-        "goals_for": c["goals_for"] / n, "goals_against": c["goals_against"] / n,
+        "win": round(100.0 * c["win"] / n, 2), "draw": round(100.0 * c["draw"] / n, 2),
+        "loss": round(100.0 * c["loss"] / n, 2),
+        "ownership": round(100.0 * float(res.ownership[:, 0].mean()), 2),
+        "opponent_ownership": round(100.0 * float(res.ownership[:, 1].mean()), 2),
+        "goals_for": round(c["goals_for"] / n, 3), "goals_against": round(c["goals_against"] / n, 3),
         "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
         "timed_out": sum(1 for g in per_game if g.get("timed_out")),
     }

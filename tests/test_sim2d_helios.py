@@ -48,3 +48,26 @@ def test_helios_plays_a_full_3v3_game(tmp_path, capabilities):
     assert r["win"] + r["draw"] + r["loss"] == 1
     # no protocol complaint of librcsc: unknown parameters, view mismatch, lost commands, parse errors
     assert r["client_warnings"] == []
+
+
+def test_helios_plays_from_scenario_starts_and_the_game_is_recorded(tmp_path):
+    """HELIOS accepts the drop-ball starts of a scenario (no librcsc complaint) and the game is written as .rcg."""
+    import numpy as np
+
+    from marladona.evaluate.scenarios import SCENARIOS
+    from marladona.sim2d.evaluate import run_sim2d_games
+    from marladona.sim2d.rcg import read_rcg
+
+    cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
+    r = run_sim2d_games(cmd, games=1, team_size=3, half_time_s=5.0, log_dir=str(tmp_path), game_timeout_s=600,
+                        scenario="defensive", record_dir=str(tmp_path / "games"))
+    g = r["per_game"][0]
+    assert not g.get("timed_out") and g["duration_cycles"] == 100
+    assert r["client_warnings"] == []
+    box = SCENARIOS["defensive"].ball_box
+    for bx, by in g["starts"]:
+        assert box[0] <= -bx / 52.5 <= box[1] and box[2] <= -by / 34.0 <= box[3]
+    log = read_rcg(tmp_path / "games" / "game0.rcg")
+    assert log["teams"] == ("HELIOS", "MARLadona") and len(log["players"]) == 6
+    np.testing.assert_allclose(log["ball"][0], g["starts"][0], atol=1e-3)
+    assert g["red"]["ownership"] > 0.0  # HELIOS played the ball
