@@ -41,6 +41,8 @@ def _play(scenario: str, seed: int, record_dir=None) -> tuple[dict, list[str], d
                 break
             referee += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
             if "time_up" in referee:
+                c.send("(bye)")  # as librcsc clients do: the player leaves before the record is written
+                st.thread.join(10)  # the server ends the game by itself
                 break
             for m in msgs:
                 fs, me = _FS.match(m), _FS_ME.search(m)

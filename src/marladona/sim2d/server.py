@@ -206,6 +206,8 @@ class Sim2DServer:
         self.frames: list[tuple[list, tuple, tuple, str]] = []
         """Recorded cycles (``record_dir``): (poses of every slot, ball (x, y), score (blue, red), play mode),
         Sim2D units."""
+        self._recorded = {"l": 0, "r": 0}
+        """Highest uniform number of each side present in a recorded cycle."""
 
     # ---- sockets ------------------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -551,6 +553,8 @@ class Sim2DServer:
                 ref = g.referee
                 self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"]),
                                     ref.mode))
+                for side, unum in g.players:
+                    self._recorded[side] = max(self._recorded[side], unum)
             self._send_sensors()
             if g.referee.over:
                 over_cycles += 1
@@ -592,13 +596,14 @@ class Sim2DServer:
 
     def replay(self) -> dict:
         """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres, with the play mode
-        of each frame as ``"playmode"``); a side's players are uniform numbers 1 to the highest that joined."""
+        of each frame as ``"playmode"``); a side's players are uniform numbers 1 to the highest present in a
+        recorded cycle."""
         from marladona.viz.replay import FORMAT, VERSION
 
         g, w = self.game, self.world
         sc = w.scales
         m = g.config.team_size
-        counts = [max([u for (side, u) in g.players if side == s] or [0]) for s in ("r", "l")]
+        counts = [self._recorded["r"], self._recorded["l"]]
         slots = list(range(counts[0])) + list(range(m, m + counts[1]))
         pose = [[[*sc.pos_to_ours(*poses[s][:2]), sc.yaw_to_ours(poses[s][2])] for s in slots]
                 for poses, *_ in self.frames]
