@@ -160,3 +160,13 @@ def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
     assert parse_args([]).server_config().game.ball_box is None  # Sim2D kick-offs by default
     with pytest.raises(SystemExit):
         parse_args(["--scenario", "corner"])
+
+
+def test_a_bad_ball_box_is_refused_with_the_field():
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    for box, words in (((-0.2, -0.5, 0.0, 0.1), "min <= max"), ((-1.5, 0.0, 0.0, 0.1), "ball_box[0]")):
+        cfg = ServerConfig(world="kinematic", game=GameConfig(ball_box=box))
+        with pytest.raises(ValueError, match=re.escape(words)):
+            Game(cfg.game, make_world(cfg))

@@ -171,9 +171,12 @@ def _scenario_spawn(config: GameConfig):
             raise ValueError(f"GameConfig.{name} has {len(boxes)} boxes; the team size needs {config.team_size}")
     from marladona.config import check_range
 
-    for i, v in enumerate(config.ball_box):
+    box = tuple(config.ball_box)
+    for i, v in enumerate(box):
         check_range(f"GameConfig.ball_box[{i}]", v, -1.0, 1.0)
-    return tuple(config.ball_box), tuple(blue), tuple(red)
+    if len(box) != 4 or box[0] > box[1] or box[2] > box[3]:
+        raise ValueError(f"GameConfig.ball_box={box!r}: allowed (x_min, x_max, y_min, y_max) with min <= max")
+    return box, tuple(blue), tuple(red)
 
 
 class Game:
@@ -912,7 +915,7 @@ class Game:
     def _mode_changed(self, before: str) -> None:
         mode = self.referee.mode
         self.placed_ball = None
-        if mode == "play_on" and before in ("before_kick_off", "goal_l", "goal_r"):
+        if self._spawn[0] is not None and mode == "play_on" and before in ("before_kick_off", "goal_l", "goal_r"):
             self._scenario_start()
             return
         if mode in ("goal_l", "goal_r", "before_kick_off"):
