@@ -67,6 +67,12 @@ class ServerConfig:
     """``native`` or ``matched``: the Sim2D players' movement and kick parameters (see
     :func:`bridge.matched_capabilities`)."""
     verbose: bool = False
+    record_dir: str | None = None
+    """Write the game to this directory when it is over: an rcssserver game log ``RECORD_NAME.rcg``
+    (:func:`marladona.sim2d.rcg.write_rcg`, Sim2D scale) and our replay ``RECORD_NAME.json``
+    (:mod:`marladona.viz.replay`, world frame); one frame per cycle from the first kick-off on."""
+    record_name: str = "game"
+    """File name (without extension) of the recorded game."""
     game: GameConfig = field(default_factory=GameConfig)
 
 
@@ -197,6 +203,11 @@ class Sim2DServer:
         self._log = log or (lambda msg: print(msg, file=sys.stderr, flush=True))
         self._init_ep: _Endpoint | None = None
         self._coach_ep: _Endpoint | None = None
+        self.frames: list[tuple[list, tuple, tuple, str]] = []
+        """Recorded cycles (``record_dir``): (poses of every slot, ball (x, y), score (blue, red), play mode),
+        Sim2D units."""
+        self._recorded = {"l": 0, "r": 0}
+        """Highest uniform number of each side present in a recorded cycle."""
 
     # ---- sockets ------------------------------------------------------------------------------------------
     async def start(self) -> None:
@@ -538,6 +549,12 @@ class Sim2DServer:
             g.step()
             if t0 is None and not g.referee.dead:
                 t0, play_cycles0 = time.perf_counter(), g.cycles
+            if cfg.record_dir is not None and t0 is not None:
+                ref = g.referee
+                self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"]),
+                                    ref.mode))
+                for side, unum in g.players:
+                    self._recorded[side] = max(self._recorded[side], unum)
             self._send_sensors()
             if g.referee.over:
                 over_cycles += 1
@@ -573,7 +590,45 @@ class Sim2DServer:
         summary["cycles_per_s"] = self.cycles_per_s
         summary["dropped_datagrams"] = self.dropped
         summary["missed_cycles"] = self.missed
+        if cfg.record_dir is not None and self.frames:
+            summary.update(self.write_record())
         return summary
+
+    def replay(self) -> dict:
+        """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres, with the play mode
+        of each frame as ``"playmode"``); a side's players are uniform numbers 1 to the highest present in a
+        recorded cycle."""
+        from marladona.viz.replay import FORMAT, VERSION
+
+        g, w = self.game, self.world
+        sc = w.scales
+        m = g.config.team_size
+        counts = [self._recorded["r"], self._recorded["l"]]
+        slots = list(range(counts[0])) + list(range(m, m + counts[1]))
+        pose = [[[*sc.pos_to_ours(*poses[s][:2]), sc.yaw_to_ours(poses[s][2])] for s in slots]
+                for poses, *_ in self.frames]
+        return {
+            "format": FORMAT, "version": VERSION, "dt": sc.cycle_s, "frames": len(self.frames),
+            "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length,
+                      "half_width": bridge.PITCH_WIDTH / 2 / sc.length,
+                      "half_goal_width": bridge.GOAL_WIDTH / 2 / sc.length, "wall_margin": 0.0},
+            "agent_radius": g.ptype.player_size / sc.length, "ball_radius": g.model.ball_size / sc.length,
+            "team_size": counts, "teams": {"blue": g.teams["r"] or "blue", "red": g.teams["l"] or "red"},
+            "pose": pose, "ball": [list(sc.pos_to_ours(*f[1])) for f in self.frames],
+            "score": [list(f[2]) for f in self.frames], "playmode": [f[3] for f in self.frames], "events": [],
+        }
+
+    def write_record(self) -> dict:
+        """Write the recorded game (``ServerConfig.record_dir``); returns ``{"rcg": path, "replay": path}``."""
+        from marladona.sim2d.rcg import write_rcg
+        from marladona.viz.replay import save_replay
+
+        cfg = self.config
+        os.makedirs(cfg.record_dir, exist_ok=True)
+        base = os.path.join(cfg.record_dir, cfg.record_name)
+        replay = self.replay()
+        return {"rcg": write_rcg(base + ".rcg", replay, self.world.scales),
+                "replay": save_replay(base + ".json", replay)}
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -636,6 +691,11 @@ class ServeArgs:
     """Seconds of our game per Sim2D cycle."""
     seed: int = 0
     """Random seed."""
+    scenario: Literal["kick_off", "offensive", "equal", "defensive"] = "kick_off"
+    """How play starts: 'kick_off' (Sim2D kick-offs) or an evaluation scenario: every kick-off becomes a drop
+    ball at a ball drawn from the scenario's box, every player placed as at a training reset."""
+    record_dir: str | None = None
+    """Write the game to this directory as an rcssserver log (game.rcg) and a replay (game.json)."""
     summary_json: str | None = None
     """Also write the JSON summary to this file."""
     verbose: bool = False
@@ -685,6 +745,7 @@ class ServeArgs:
             connect_wait=self.connect_wait,
             game_over_wait=self.game_over_wait,
             seed=self.seed,
+            ball_box=None if self.scenario == "kick_off" else _scenario_box(self.scenario),
         )
         return ServerConfig(
             host=self.host,
@@ -698,8 +759,15 @@ class ServeArgs:
             noise=not self.no_noise,
             capabilities=self.capabilities,
             verbose=self.verbose,
+            record_dir=self.record_dir,
             game=g,
         )
+
+
+def _scenario_box(name: str) -> tuple[float, float, float, float]:
+    from marladona.evaluate.scenarios import SCENARIOS
+
+    return SCENARIOS[name].ball_box
 
 
 def _option(field_name: str) -> str:

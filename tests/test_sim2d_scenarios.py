@@ -1,0 +1,172 @@
+"""Sim2D games in the evaluation scenarios (drop-ball starts at a ball drawn from the scenario's box, players as
+at a training reset) and served games recorded as .rcg logs and replays.
+
+A scripted test client plays red in the kinematic world with fullstate on; blue stands still.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+from test_sim2d_client import Client, ServerThread, kinematic_config
+
+from marladona.env.params import EnvParams
+from marladona.evaluate.scenarios import SCENARIOS
+from marladona.sim2d.bridge import PITCH_LENGTH, PITCH_WIDTH, Scales
+from marladona.sim2d.rcg import read_rcg
+from marladona.viz.replay import load_replay
+
+_FS = re.compile(r"\(fullstate (\d+) .*?\(\(b\) ([-\d.e]+) ([-\d.e]+)")
+_FS_ME = re.compile(r"\(\(p l 1(?: g)? \d+\) ([-\d.e]+) ([-\d.e]+)")
+
+
+def _play(scenario: str, seed: int, record_dir=None) -> tuple[dict, list[str], dict[int, tuple]]:
+    """One game of 2 halves of 1 s; the client dashes ahead. Returns the summary, the referee messages it heard
+    and the fullstate (ball x, y, own x, y) per game time."""
+    cfg = kinematic_config(team_size=1, half_time_s=1.0, kick_off_wait=2, fullstate=True, seed=seed,
+                           ball_box=SCENARIOS[scenario].ball_box)
+    if record_dir is not None:
+        cfg.record_dir, cfg.record_name = str(record_dir), f"{scenario}{seed}"
+    st = ServerThread(cfg).start()
+    c = Client(st.port)
+    referee, seen = [], {}
+    try:
+        c.init("Red", 18)
+        while st.thread.is_alive():
+            try:
+                msgs = c.think("(dash 60)(turn 5)", timeout=2.0)
+            except (AssertionError, OSError):
+                break
+            referee += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            if "time_up" in referee:
+                c.send("(bye)")  # as librcsc clients do: the player leaves before the record is written
+                st.thread.join(10)  # the server ends the game by itself
+                break
+            for m in msgs:
+                fs, me = _FS.match(m), _FS_ME.search(m)
+                if fs and me:
+                    seen[int(fs.group(1))] = tuple(float(v) for v in (*fs.groups()[1:], *me.groups()))
+    finally:
+        c.close()
+        st.stop()
+    assert st.result is not None, st.error
+    return st.result, referee, seen
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+def test_scenario_starts_place_the_ball_in_the_box(scenario):
+    box = SCENARIOS[scenario].ball_box
+    starts, first = [], None
+    for seed in range(3):
+        summary, referee, _ = _play(scenario, seed)
+        first = first or summary["starts"]
+        assert summary["duration_cycles"] == 20  # both halves were played
+        assert not any(r.startswith("kick_off") for r in referee)
+        assert referee[:2] == ["drop_ball", "play_on"]
+        starts += summary["starts"]
+    assert len(starts) >= 6  # each half of each game starts from the scenario
+    # Sim2D -> blue's normalised frame: blue plays side r (a point reflection)
+    xn = -np.array(starts)[:, 0] / (PITCH_LENGTH / 2)
+    yn = -np.array(starts)[:, 1] / (PITCH_WIDTH / 2)
+    assert np.all((xn >= box[0]) & (xn <= box[1]) & (yn >= box[2]) & (yn <= box[3])), (xn, yn)
+    assert len({round(x, 6) for x in xn}) == len(xn)  # a new draw at every start
+    assert _play(scenario, 0)[0]["starts"] == first  # same seed, same starts
+
+
+def test_scenario_start_places_the_players_as_in_training():
+    summary, _, seen = _play("equal", 5)
+    x, y = seen[0][2:]  # the last fullstate at time 0 follows the drop ball: the player where it was placed
+    box = EnvParams().spawn_red[0]  # red is side l; its team frame is Sim2D's
+    step = 1.5  # moved off the ball at most
+    assert box[0] * PITCH_LENGTH / 2 - step <= x <= box[1] * PITCH_LENGTH / 2 + step
+    assert box[2] * PITCH_WIDTH / 2 - step <= y <= box[3] * PITCH_WIDTH / 2 + step
+
+
+def test_served_game_is_recorded_as_rcg_and_replay(tmp_path):
+    summary, _, seen = _play("defensive", 1, record_dir=tmp_path)
+    assert summary["rcg"] == str(tmp_path / "defensive1.rcg")
+    log = read_rcg(summary["rcg"])
+    assert log["teams"] == ("Red", "MARLadona")
+    assert sorted(log["players"]) == [("l", 1), ("r", 1)]
+    # the log's ball and red player match the fullstate the server sent: one frame per cycle from the first
+    # start on, frame i at game time i in the first half (the clock stands still at half time)
+    assert len(log["time"]) > 20
+    for i in range(10):
+        np.testing.assert_allclose(log["ball"][i], seen[i][:2], atol=2e-3)
+        np.testing.assert_allclose(log["players"][("l", 1)][i, :2], seen[i][2:], atol=2e-3)
+    assert np.ptp(log["players"][("l", 1)][:10, 0]) > 1.0  # the client moved
+    # the play modes as served: play_on from the start, before_kick_off at half time, time_over at the end
+    modes = log["playmode"]
+    assert modes[0] == "play_on" and modes[-1] == "time_over" and "before_kick_off" in modes[10:]
+    # the first frame's ball is the scenario start; the replay holds the same game in our world frame
+    np.testing.assert_allclose(log["ball"][0], summary["starts"][0], atol=1e-3)
+    replay = load_replay(summary["replay"])
+    assert replay["frames"] == len(log["time"]) and replay["team_size"] == [1, 1]
+    ours = read_rcg(summary["rcg"], scales=Scales())
+    np.testing.assert_allclose(ours["ball"], replay["ball"], atol=1e-4)
+
+
+def _scripted_games(monkeypatch, calls: list[dict]) -> None:
+    """``run_sim2d_games`` as ``marladona evaluate`` calls it, but in the kinematic world with blue idle and
+    halves of 1 s (the games are real, the world cheap); ``calls`` collects the arguments."""
+    import marladona.sim2d.evaluate as sim2d_evaluate
+
+    real = sim2d_evaluate.run_sim2d_games
+
+    def games(team_cmd, games=1, **kw):
+        calls.append(dict(kw, games=games))
+        kw.update(blue="idle", world="kinematic", half_time_s=1.0, kick_off_wait=2, team_size=1)
+        return real(team_cmd, games, **kw)
+
+    monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", games)
+
+
+def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, monkeypatch):
+    import json
+    import os
+    import sys
+
+    from marladona.cli import main
+
+    calls: list[dict] = []
+    _scripted_games(monkeypatch, calls)
+    team = f"'{sys.executable}' '{os.path.join(os.path.dirname(__file__), 'sim2d_scripted_team.py')}' {{port}} 1"
+    out = tmp_path / "eval"
+    assert main(["evaluate", "--checkpoint", "pretrained/3v3", "--scenarios", "all", "--opponents", "sim2d",
+                 "--sim2d-team-cmd", team, "--sim2d-games", "1", "--sim2d-capabilities", "matched",
+                 "--sim2d-record", "--out", str(out)]) == 0
+    assert [c["scenario"].name for c in calls] == ["offensive", "equal", "defensive"]
+    assert {c["capabilities"] for c in calls} == {"matched"} and {c["blue"] for c in calls} == {"pretrained/3v3"}
+    report = json.loads((out / "results.json").read_text())
+    assert [c["scenario"] for c in report["cells"]] == ["offensive", "equal", "defensive"]
+    assert all(c["capabilities"] == "matched" and c["games"] == 1 for c in report["cells"])
+    assert report["sim2d_capabilities"] == "matched"
+    for name, scen in SCENARIOS.items():
+        log = read_rcg(out / "sim2d" / name / "game0.rcg")
+        assert log["teams"] == ("Scripted", "MARLadona") and len(log["time"]) > 20
+        xn, yn = -log["ball"][0] / np.array([PITCH_LENGTH / 2, PITCH_WIDTH / 2])  # blue's frame
+        box = scen.ball_box
+        assert box[0] <= xn <= box[1] and box[2] <= yn <= box[3]
+        assert (out / "sim2d" / name / "game0.json").is_file()
+
+
+def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
+    from marladona.sim2d.server import parse_args
+
+    cfg = parse_args(["--scenario", "defensive", "--record-dir", str(tmp_path)]).server_config()
+    assert cfg.game.ball_box == SCENARIOS["defensive"].ball_box and cfg.record_dir == str(tmp_path)
+    assert parse_args([]).server_config().game.ball_box is None  # Sim2D kick-offs by default
+    with pytest.raises(SystemExit):
+        parse_args(["--scenario", "corner"])
+
+
+def test_a_bad_ball_box_is_refused_with_the_field():
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    for box, words in (((-0.2, -0.5, 0.0, 0.1), "min <= max"), ((-1.5, 0.0, 0.0, 0.1), "ball_box[0]")):
+        cfg = ServerConfig(world="kinematic", game=GameConfig(ball_box=box))
+        with pytest.raises(ValueError, match=re.escape(words)):
+            Game(cfg.game, make_world(cfg))
