@@ -167,6 +167,32 @@ def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
     return nx, ny, sep, vx[None] * nx + vy[None] * ny
 
 
+class Impulses(NamedTuple):
+    """Accumulated normal (``*lam``) and friction (``*mu``) impulses of the four contact blocks of
+    :func:`_solve_contacts`: agent pairs ``[P, B]``, agent-ball ``[A, B]``, agents' static ``[2, A, B]``, the
+    ball's static ``[2, B]``."""
+
+    lam: jax.Array
+    mu: jax.Array
+    blam: jax.Array
+    bmu: jax.Array
+    s_lam: jax.Array
+    s_mu: jax.Array
+    o_lam: jax.Array
+    o_mu: jax.Array
+
+
+def _row_update(lam, mu, act, vn, vt, target, kn, kt, friction):
+    """One projected update of a block of contact rows: the normal impulse accumulated to reach ``target``
+    separating velocity (``vn`` now, effective mass ``kn``), clamped at 0; the friction impulse against the
+    tangential velocity ``vt`` (effective mass ``kt``) within the Coulomb cone ``friction * normal``. Inactive
+    rows carry 0. Returns the new accumulated impulses and their increments ``(lam, mu, d_lam, d_mu)``."""
+    lam_new = jnp.where(act, jnp.maximum(lam + (target - vn) * kn, 0.0), 0.0)
+    lim = friction * lam_new
+    mu_new = jnp.where(act, jnp.clip(mu - vt * kt, -lim, lim), 0.0)
+    return lam_new, mu_new, lam_new - lam, mu_new - mu
+
+
 def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvParams,
                     iterations: int) -> Bodies:
     """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities.
@@ -235,17 +261,12 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     mu_aa, mu_b, mu_s = params.friction_agent_agent, params.friction_ball, params.friction_static
 
     def body(_, carry):
-        vx, vy, w, bvx, bvy, lam, mu_acc, blam, bmu, s_lam, s_mu, o_lam, o_mu = carry
+        vx, vy, w, bvx, bvy, imp = carry
         # agent-agent; tangent t = (-ny, nx); relative tangential velocity at the contact point (agents spin)
         rvx = vx[pj] - vx[pi]
         rvy = vy[pj] - vy[pi]
-        vn = rvx * nx + rvy * ny
-        lam_new = jnp.where(pair, jnp.maximum(lam + (target - vn) * kn, 0.0), 0.0)
-        d_lam = lam_new - lam
-        vt = -rvx * ny + rvy * nx - (w[pi] + w[pj]) * ra
-        lim = mu_aa * lam_new
-        mu_new = jnp.where(pair, jnp.clip(mu_acc - vt * kt, -lim, lim), 0.0)
-        d_mu = mu_new - mu_acc
+        lam, mu_acc, d_lam, d_mu = _row_update(imp.lam, imp.mu, pair, rvx * nx + rvy * ny,
+                                               -rvx * ny + rvy * nx - (w[pi] + w[pj]) * ra, target, kn, kt, mu_aa)
         # impulse on j (and minus it on i): d_lam * n + d_mu * t; both bodies spin by -r * d_mu
         dvx = inc @ (d_lam * nx - d_mu * ny)
         dvy = inc @ (d_lam * ny + d_mu * nx)
@@ -253,13 +274,8 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
         # agent-ball: the impulse acts on the ball, minus it on the agent
         brvx = bvx[None] - vx
         brvy = bvy[None] - vy
-        bvn = brvx * bnx + brvy * bny
-        blam_new = jnp.where(bpair, jnp.maximum(blam + (btarget - bvn) * b_kn, 0.0), 0.0)
-        b_dlam = blam_new - blam
-        bvt = -brvx * bny + brvy * bnx - w * ra
-        b_lim = mu_b * blam_new
-        bmu_new = jnp.where(bpair, jnp.clip(bmu - bvt * b_kt, -b_lim, b_lim), 0.0)
-        b_dmu = bmu_new - bmu
+        blam, bmu, b_dlam, b_dmu = _row_update(imp.blam, imp.bmu, bpair, brvx * bnx + brvy * bny,
+                                               -brvx * bny + brvy * bnx - w * ra, btarget, b_kn, b_kt, mu_b)
         fx = b_dlam * bnx - b_dmu * bny
         fy = b_dlam * bny + b_dmu * bnx
         dvx = dvx - fx
@@ -268,24 +284,15 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
         dbx = jnp.sum(fx, axis=0)
         dby = jnp.sum(fy, axis=0)
         # agents' static contacts
-        s_vn = vx[None] * s_nx + vy[None] * s_ny
-        s_lam_new = jnp.where(s_act, jnp.maximum(s_lam + (s_target - s_vn) * s_kn, 0.0), 0.0)
-        s_dlam = s_lam_new - s_lam
-        s_vt = -vx[None] * s_ny + vy[None] * s_nx - w[None] * ra
-        s_lim = mu_s * s_lam_new
-        s_mu_new = jnp.where(s_act, jnp.clip(s_mu - s_vt * s_kt, -s_lim, s_lim), 0.0)
-        s_dmu = s_mu_new - s_mu
+        s_lam, s_mu, s_dlam, s_dmu = _row_update(imp.s_lam, imp.s_mu, s_act, vx[None] * s_nx + vy[None] * s_ny,
+                                                 -vx[None] * s_ny + vy[None] * s_nx - w[None] * ra, s_target,
+                                                 s_kn, s_kt, mu_s)
         dvx = dvx + jnp.sum(s_dlam * s_nx - s_dmu * s_ny, axis=0)
         dvy = dvy + jnp.sum(s_dlam * s_ny + s_dmu * s_nx, axis=0)
         dw = dw - jnp.sum(s_dmu, axis=0) * ra
         # the ball's static contacts
-        o_vn = bvx[None] * o_nx + bvy[None] * o_ny
-        o_lam_new = jnp.where(o_act, jnp.maximum(o_lam + (o_target - o_vn) * o_k, 0.0), 0.0)
-        o_dlam = o_lam_new - o_lam
-        o_vt = -bvx[None] * o_ny + bvy[None] * o_nx
-        o_lim = mu_b * o_lam_new
-        o_mu_new = jnp.where(o_act, jnp.clip(o_mu - o_vt * o_k, -o_lim, o_lim), 0.0)
-        o_dmu = o_mu_new - o_mu
+        o_lam, o_mu, o_dlam, o_dmu = _row_update(imp.o_lam, imp.o_mu, o_act, bvx[None] * o_nx + bvy[None] * o_ny,
+                                                 -bvx[None] * o_ny + bvy[None] * o_nx, o_target, o_k, o_k, mu_b)
         dbx = dbx + jnp.sum(o_dlam * o_nx - o_dmu * o_ny, axis=0)
         dby = dby + jnp.sum(o_dlam * o_ny + o_dmu * o_nx, axis=0)
         vx = vx + inv_ma * dvx
@@ -293,12 +300,11 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
         w = w + inv_ia * dw
         bvx = bvx + inv_mb * dbx
         bvy = bvy + inv_mb * dby
-        return vx, vy, w, bvx, bvy, lam_new, mu_new, blam_new, bmu_new, s_lam_new, s_mu_new, o_lam_new, o_mu_new
+        return vx, vy, w, bvx, bvy, Impulses(lam, mu_acc, blam, bmu, s_lam, s_mu, o_lam, o_mu)
 
     z_pair, z_ball, z_s, z_o = (jnp.zeros_like(v) for v in (dx, bdx, s_sep, o_sep))
-    vx, vy, w, bvx, bvy, *_ = jax.lax.fori_loop(
-        0, iterations, body, (vx, vy, w, b.bvx, b.bvy, z_pair, z_pair, z_ball, z_ball, z_s, z_s, z_o, z_o),
-        unroll=True)
+    start = Impulses(z_pair, z_pair, z_ball, z_ball, z_s, z_s, z_o, z_o)
+    vx, vy, w, bvx, bvy, _ = jax.lax.fori_loop(0, iterations, body, (vx, vy, w, b.bvx, b.bvy, start), unroll=True)
     return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
 
 
