@@ -48,7 +48,7 @@ def overlaps(contact_iterations: int, games: int, steps: int, seed: int) -> dict
         def step(carry, k):
             state, obs = carry
             state, obs, _, terminated, truncated, info = env.step(jax.random.split(k, games), state,
-                                                                 bot_policy(obs.actor), p)
+                                                                 bot_policy(None, obs.actor, p), p)
             pos = state.pose[..., :2]
             d = jnp.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1) + 1e3 * jnp.eye(a)
             d_ball = jnp.linalg.norm(pos - state.ball_pos[:, None], axis=-1)

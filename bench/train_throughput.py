@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 import marladona.parallel as par
+from marladona.policy.interface import join_teams
 from marladona.train import ppo
 from marladona.train.config import TrainConfig
 from marladona.train.runner import Trainer
@@ -102,8 +103,8 @@ def main() -> None:
         def step(carry, key_step):
             s, o = carry
             key_adversary, key_env = jax.random.split(key_step)
-            red = trainer.adversary(key_adversary, o.actor, env_params)[:, num_blue:]
-            actions = jnp.concatenate([jnp.zeros_like(red), red], axis=1)
+            red = trainer.task.act_opponents(state.task, key_adversary, o.actor, env_params)
+            actions = join_teams(jnp.zeros_like(red[:, :num_blue]), red)
             s, o, *_ = env.step(jax.random.split(key_env, config.num_envs), s, actions, env_params)
             return (s, o), None
 
@@ -113,8 +114,9 @@ def main() -> None:
 
     # --- the update alone --------------------------------------------------------------------------------
     rollout = jax.jit(functools.partial(ppo.rollout, env=env, network=trainer.network,
-                                        adversary=trainer.adversary, num_steps=cfg.num_steps))
-    _, _, transitions, _ = rollout(jax.random.PRNGKey(2), state.params, state.env_state, state.obs, env_params)
+                                        task=trainer.task, num_steps=cfg.num_steps))
+    _, _, _, transitions, _ = rollout(jax.random.PRNGKey(2), state.params, state.task, state.env_state, state.obs,
+                                      env_params)
     optimizer = ppo.make_optimizer(cfg)
 
     def update(key, params, opt_state, learning_rate, transitions):

@@ -42,12 +42,11 @@ def test_disc_to_square_inverts_the_environment_remap():
 @pytest.mark.parametrize("m", [1, 11])
 def test_actions_in_range_and_finite_for_every_team_size(m):
     env, params = _env(m)
-    bp = BotParams.from_env(params)
     # m = 11: one game per blue team size 1..11 (red 11..1), so inactive slots and every size are covered.
     sizes = np.array([[k, m + 1 - k] for k in range(1, m + 1)], np.int32)
     keys = jax.random.split(jax.random.key(m), len(sizes))
     state, obs = jax.jit(env.reset)(keys, params, team_size=sizes)
-    act = jax.jit(bot_policy)(obs.actor, bp)
+    act = jax.jit(bot_policy)(None, obs.actor, params)
     assert act.shape == (len(sizes), env.num_agents, 5)
     a = np.asarray(act)
     assert np.all(np.isfinite(a)) and np.all(np.abs(a) <= 1.0)
@@ -57,7 +56,7 @@ def test_actions_in_range_and_finite_for_every_team_size(m):
     # Degenerate observations (everything on one point, huge velocities) stay finite too.
     worst = obs.actor.replace(local=obs.actor.local.at[..., :11].set(0.0).at[..., 9:11].set(1e3),
                               mates=jnp.zeros_like(obs.actor.mates), opps=jnp.zeros_like(obs.actor.opps))
-    assert np.all(np.isfinite(np.asarray(jax.jit(bot_policy)(worst, bp))))
+    assert np.all(np.isfinite(np.asarray(jax.jit(bot_policy)(None, worst, params))))
 
 
 def _rollout(env, params, state, seconds: float, policy, obs_kind: str = "actor"):
@@ -90,10 +89,9 @@ def _lone_attacker_state(env, params, pose, ball):
 def test_attacker_runs_to_the_ball_and_faces_it():
     env, params = _env(1)
     params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
-    bp = BotParams.from_env(params)
     state = _lone_attacker_state(env, params, (-1.0, -0.5, np.pi / 2), (0.2, 0.4))
     d0 = float(jnp.linalg.norm(state.pose[0, 0, :2] - state.ball_pos[0]))
-    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(o, bp).at[:, 1:].set(0.0))
+    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(None, o, params).at[:, 1:].set(0.0))
     rel = np.asarray(state.ball_pos[0] - state.pose[0, 0, :2])
     bearing = np.arctan2(rel[1], rel[0]) - float(state.pose[0, 0, 2])
     assert np.linalg.norm(rel) < d0 - 0.4              # ~0.3 m/s toward the ball for 2 s
@@ -103,7 +101,6 @@ def test_attacker_runs_to_the_ball_and_faces_it():
 def test_attacker_kicks_toward_the_goal_mouth():
     env, params = _env(1)
     params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
-    bp = BotParams.from_env(params)
     hl, ghw = 2.7, 0.48                                 # field level 3
     observe, step = jax.jit(env.observe), jax.jit(env.step)
     for yaw in (0.0, 0.4, -0.4):
@@ -112,7 +109,7 @@ def test_attacker_kicks_toward_the_goal_mouth():
         ball = (1.0 + 0.17 * np.cos(yaw), 0.6 + 0.17 * np.sin(yaw))
         state = _lone_attacker_state(env, params, pose, ball)
         keys = jax.random.split(jax.random.key(1), 1)
-        act = np.asarray(bot_policy(observe(keys, state, params).actor, bp))[0, 0]
+        act = np.asarray(bot_policy(None, observe(keys, state, params).actor, params))[0, 0]
         v = _kick_world(act, yaw, params)
         assert np.linalg.norm(v) > 0.45                 # a full-strength kick
         t = (hl - ball[0]) / v[0]
@@ -127,7 +124,6 @@ def test_attacker_kicks_toward_the_goal_mouth():
 def test_roles_follow_positions_not_slots():
     """Permuting blue's slots permutes the actions: roles come from the observation, not the slot index."""
     env, params = _env(3)
-    bp = BotParams.from_env(params)
     blue = np.array([[-2.3, 0.1, 0.0], [0.3, 0.2, 2.0], [-0.8, -1.0, -1.0]], np.float32)
     red = np.array([[2.2, 0.0, np.pi], [1.0, 0.9, 3.0], [0.9, -0.8, 2.5]], np.float32)
     ball = np.array([[0.5, 0.3]], np.float32)
@@ -137,12 +133,12 @@ def test_roles_follow_positions_not_slots():
     for order in (np.arange(3), perm):
         pose = np.concatenate([blue[order], red])[None]
         state = env.make_state(pose, ball, np.array([[3, 3]]), field_level=3, params=params)
-        acts.append(np.asarray(bot_policy(env.observe(keys, state, params).critic, bp))[0])
+        acts.append(np.asarray(bot_policy(None, env.observe(keys, state, params).critic, params))[0])
     np.testing.assert_allclose(acts[1][:3], acts[0][:3][perm], atol=1e-5)
     # The keeper (slot 0 here: closest to its own goal) stays home; the attacker (slot 1) goes for the ball.
     state = env.make_state(np.concatenate([blue, red])[None], ball, np.array([[3, 3]]), field_level=3,
                            params=params)
-    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(o, bp).at[:, 3:].set(0.0), "critic")
+    state = _rollout(env, params, state, 2.0, lambda o: bot_policy(None, o, params).at[:, 3:].set(0.0), "critic")
     pose = np.asarray(state.pose[0])
     assert pose[0, 0] < -2.0 and abs(pose[0, 1]) < 0.5                   # keeper in front of its goal
     assert np.linalg.norm(pose[1, :2] - np.asarray(state.ball_pos[0])) < 0.35
@@ -152,7 +148,6 @@ def test_roles_follow_positions_not_slots():
 def _play_vs_static(m: int, games: int, seed: int):
     """Bot (blue) against a team that never moves; returns blue and red goals per game (first goal only)."""
     env, params = _env(m)
-    bp = BotParams.from_env(params)
     keys = jax.random.split(jax.random.key(seed), games)
     state, obs = env.reset(keys, params)
 
@@ -161,7 +156,7 @@ def _play_vs_static(m: int, games: int, seed: int):
         def body(carry, _):
             state, obs, key, score, ended = carry
             k = jax.vmap(jax.random.split)(key)
-            act = bot_policy(obs.actor, bp).at[:, m:].set(0.0)
+            act = bot_policy(None, obs.actor, params).at[:, m:].set(0.0)
             state, obs, _, term, trunc, info = env.step(k[:, 0], state, act, params)
             score = score + jnp.where(ended[:, None], 0, info["events"]["goal"])
             return (state, obs, k[:, 1], score, ended | term | trunc), None
@@ -180,3 +175,22 @@ def test_bot_scores_against_a_static_team(m):
     score = _play_vs_static(m, games=16, seed=10 + m)
     assert score[:, 1].sum() == 0
     assert score[:, 0].sum() >= 14
+
+
+def test_training_bot_scales_its_commands_to_the_environment():
+    """The adversary the training and evaluation games use reads the game's EnvParams (speed limits, kick
+    speeds, reference field): with other limits and a larger field its commands are those of
+    ``BotParams.from_env``, not of the default constants."""
+    from marladona.train.adversary import get_adversary
+
+    env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=2))
+    base = env.default_params
+    params = base.replace(max_speed_forward=0.6, max_speed_lateral=0.4, max_yaw_rate=4.0, kick_speed_forward=0.8,
+                          field_lengths=tuple(1.5 * x for x in base.field_lengths),
+                          field_width=1.5 * base.field_width, ref_half_length=4.0)
+    _, obs = env.reset(jax.random.split(jax.random.PRNGKey(3), 16), params)
+    got = np.asarray(get_adversary("bot")(jax.random.PRNGKey(0), obs.actor, params))
+    want = np.asarray(bot_policy(None, obs.actor, params, BotParams.from_env(params)))
+    np.testing.assert_array_equal(got, want)
+    stale = np.asarray(bot_policy(None, obs.actor, params, BotParams()))
+    assert np.abs(got - stale).max() > 0.05

@@ -11,7 +11,8 @@ import pytest
 
 import marladona
 from marladona.env import frames
-from marladona.env.state import LOCAL_OBS_FIELDS
+from marladona.env.layout import ACTION_LAYOUT, ACTION_SIZE, LOCAL_SIZE, NEIGHBOUR_STEP_SIZE, layout_table
+from marladona.env.observation import LOCAL_LAYOUT, slice_of
 
 
 @functools.cache
@@ -46,7 +47,7 @@ def scene(env, params, agents, ball, ball_vel=(0.0, 0.0), team_size=(1, 1), fiel
 
 
 def zero_actions(env, batch=1):
-    return jnp.zeros((batch, env.num_agents, 5))
+    return jnp.zeros((batch, env.num_agents, ACTION_SIZE))
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -61,13 +62,13 @@ def test_api_contract_fixed_sizes(size):
     state, obs = reset(keys(b), params)
     a, n, h = env.num_agents, env.config.num_neighbours, env.config.history
     assert a == 2 * size
-    assert obs.actor.local.shape == (b, a, 18)
-    assert obs.actor.mates.shape == (b, a, n, 4 * h) and obs.actor.mates_mask.shape == (b, a, n)
-    assert obs.critic.opps.shape == (b, a, n, 4 * h) and obs.critic.opps_mask.dtype == jnp.bool_
+    assert obs.actor.local.shape == (b, a, LOCAL_SIZE)
+    assert obs.actor.mates.shape == (b, a, n, NEIGHBOUR_STEP_SIZE * h) and obs.actor.mates_mask.shape == (b, a, n)
+    assert obs.critic.opps.shape == (b, a, n, NEIGHBOUR_STEP_SIZE * h) and obs.critic.opps_mask.dtype == jnp.bool_
     assert bool(state.active.all())
     np.testing.assert_array_equal(np.asarray(obs.actor.mates_mask.sum(-1)), min(n, size - 1))
     np.testing.assert_array_equal(np.asarray(obs.actor.opps_mask.sum(-1)), min(n, size))
-    act = jax.random.uniform(jax.random.key(1), (b, a, 5), minval=-1, maxval=1)
+    act = jax.random.uniform(jax.random.key(1), (b, a, ACTION_SIZE), minval=-1, maxval=1)
     state, obs, rew, term, trunc, info = step(keys(b, 1), state, act, params)
     assert rew.shape == (b, a) and rew.dtype == jnp.float32
     assert term.shape == (b,) and trunc.shape == (b,) and term.dtype == jnp.bool_
@@ -99,9 +100,9 @@ def test_mixed_team_sizes_in_one_batch():
     assert not np.any(np.asarray(obs.actor.local)[~active])
     assert not np.any(np.asarray(obs.actor.mates)[~np.asarray(obs.actor.mates_mask)])
     # Counts observed are capped at count_cap = 3.
-    counts = np.asarray(obs.critic.local[..., LOCAL_OBS_FIELDS["counts"]])
+    counts = np.asarray(obs.critic.local[..., slice_of("team_counts")])
     assert counts.max() == 3
-    state, obs, rew, *_ = step(keys(b, 4), state, jnp.ones((b, 22, 5)), params)
+    state, obs, rew, *_ = step(keys(b, 4), state, jnp.ones((b, 22, ACTION_SIZE)), params)
     assert not np.any(np.asarray(rew)[~np.asarray(state.active)])
 
 
@@ -114,7 +115,7 @@ def test_vmap_over_params_and_batches():
     k = jnp.stack([keys(4, 0)] * outer)  # same games, different params
     state, obs = jax.vmap(env3.reset)(k, many)
     assert state.pose.shape == (outer, 4, 2, 3)
-    act = jnp.ones((outer, 4, 2, 5)) * 0.5
+    act = jnp.ones((outer, 4, 2, ACTION_SIZE)) * 0.5
     state, obs, rew, term, trunc, info = jax.vmap(env3.step)(k, state, act, many)
     dense = info["reward_terms"]["base_to_ball"]
     assert float(jnp.abs(dense[1]).max()) == 0.0  # dense terms removed where dense_scale = 0
@@ -276,7 +277,7 @@ def _kick_to(env, receiver_slot, receiver_pos, steps=60):
         agents[3] = (2.0, -1.5, 0.0)
     state = scene(env, params, agents, (-0.5 + 0.17, 0.0), team_size=(3, 3))
     assert int(state.owner[0]) == 0
-    act = np.zeros((1, 6, 5), np.float32)
+    act = np.zeros((1, 6, ACTION_SIZE), np.float32)
     act[0, 0] = (1.0, 0.0, 0.0, 1.0, 0.0)  # drive forward and kick forward
     events = {"pass": np.zeros(2, int), "ownership_loss": np.zeros(2, int)}
     owners = []
@@ -311,7 +312,7 @@ def test_dribbled_goal_reaches_the_scoring_team_through_step(env3):
     params = env3.default_params
     _, step, _ = jitted(env3)
     state = scene(env3, params, {0: (2.1, 0.0, 0.0), 3: (-1.0, 1.0, 0.0)}, (2.1 + 0.16, 0.0))
-    act = np.zeros((1, 6, 5), np.float32)
+    act = np.zeros((1, 6, ACTION_SIZE), np.float32)
     act[0, 0] = (1.0, 0.0, 0.0, 1.0, 0.0)
     total = np.zeros(6)
     for t in range(150):
@@ -434,7 +435,7 @@ def test_velocity_commands_reach_the_speed_limits(env3):
     _, step, _ = jitted(env3)
     agents = {0: (-1.5, 0.5, 0.0), 1: (1.5, -0.5, 0.0), 3: (1.5, 1.0, 0.0)}
     state = scene(env3, params, agents, (0.0, 1.5), team_size=(2, 1))
-    act = np.zeros((1, 6, 5), np.float32)
+    act = np.zeros((1, 6, ACTION_SIZE), np.float32)
     act[0, 0, 0] = 1.0    # forward
     act[0, 1, 0] = -1.0   # backward
     act[0, 3, 2] = 1.0    # spin
@@ -457,7 +458,7 @@ def test_disc_remap_matches_eq1():
 def test_kick_only_from_the_kickable_area(env3):
     params = env3.default_params
     _, step, _ = jitted(env3)
-    act = np.zeros((1, 6, 5), np.float32)
+    act = np.zeros((1, 6, ACTION_SIZE), np.float32)
     act[0, 0, 4] = 1.0  # kick to the left, full lateral speed
     front = scene(env3, params, {0: (0.0, 0.0, 0.0), 3: (2.0, 1.0, 0.0)}, (0.17, 0.0))
     behind = scene(env3, params, {0: (0.0, 0.0, 0.0), 3: (2.0, 1.0, 0.0)}, (-0.17, 0.0))
@@ -489,7 +490,8 @@ def test_invariants_under_random_extreme_actions(size):
     r = params.agent_radius
     worst_pen = 0.0
     for t in range(150):
-        act = jnp.sign(jax.random.uniform(jax.random.key(100 + t), (b, env.num_agents, 5), minval=-1, maxval=1))
+        act = jnp.sign(jax.random.uniform(jax.random.key(100 + t), (b, env.num_agents, ACTION_SIZE), minval=-1,
+                                          maxval=1))
         state, obs, rew, *_ = step(keys(b, t), state, act, params)
         pose = np.asarray(state.pose)
         active = np.asarray(state.active)
@@ -571,7 +573,7 @@ def test_red_view_of_swapped_state_equals_blue_view(env3):
     reset, step, clean = jitted(env3)
     state, _ = reset(keys(4, 11), params)
     for t in range(3):  # some motion so velocities and history are non-trivial
-        state, *_ = step(keys(4, t), state, jnp.full((4, 6, 5), 0.7), params)
+        state, *_ = step(keys(4, t), state, jnp.full((4, 6, ACTION_SIZE), 0.7), params)
     o = clean(state, params)
     s = clean(frames.swap_sides(state), params)
     for f in ("local", "mates", "mates_mask", "opps", "opps_mask"):
@@ -588,7 +590,7 @@ def test_y_mirror_of_observation_is_observation_of_mirrored_world(env3):
     reset, step, clean = jitted(env3)
     state, _ = reset(keys(4, 5), params)
     for t in range(3):
-        state, *_ = step(keys(4, t), state, jnp.full((4, 6, 5), 0.6), params)
+        state, *_ = step(keys(4, t), state, jnp.full((4, 6, ACTION_SIZE), 0.6), params)
 
     def mirror(p):
         return jnp.stack([p[..., 0], -p[..., 1], -p[..., 2]], -1)
@@ -599,7 +601,7 @@ def test_y_mirror_of_observation_is_observation_of_mirrored_world(env3):
     a, b = frames.mirror_obs_y(clean(state, params)), clean(ms, params)
     for f in ("local", "mates", "opps"):
         np.testing.assert_allclose(np.asarray(getattr(a, f)), np.asarray(getattr(b, f)), atol=1e-5, err_msg=f)
-    np.testing.assert_array_equal(np.asarray(frames.mirror_actions_y(jnp.ones(5))), [1, -1, -1, 1, -1])
+    np.testing.assert_array_equal(np.asarray(frames.mirror_actions_y(jnp.ones(ACTION_SIZE))), [1, -1, -1, 1, -1])
 
 
 def test_same_seed_same_game_different_seed_different_game(env3):
@@ -610,7 +612,7 @@ def test_same_seed_same_game_different_seed_different_game(env3):
         state, _ = reset(keys(4, seed), params)
         out = []
         for t in range(20):
-            act = jax.random.uniform(jax.random.key(seed * 1000 + t), (4, 6, 5), minval=-1, maxval=1)
+            act = jax.random.uniform(jax.random.key(seed * 1000 + t), (4, 6, ACTION_SIZE), minval=-1, maxval=1)
             state, obs, rew, *_ = step(keys(4, seed * 1000 + t), state, act, params)
             out.append(np.asarray(obs.actor.local))
         return np.stack(out)
@@ -626,9 +628,38 @@ def test_actor_noise_is_bounded_and_critic_is_clean(env3):
     c = clean(state, params)
     np.testing.assert_array_equal(np.asarray(obs.critic.local), np.asarray(c.local))
     diff = np.abs(np.asarray(obs.actor.local) - np.asarray(c.local))
-    assert diff[..., :4].max() <= params.noise_pos_actor + 1e-6 and diff[..., :4].max() > 0
-    assert diff[..., 4:7].max() <= params.noise_vel_actor + 1e-6
-    np.testing.assert_array_equal(diff[..., 11:], 0.0)  # field info and counts are exact
+    for entry in LOCAL_LAYOUT:  # each entry's noise is of its table kind
+        d = diff[..., slice_of(entry.name)]
+        if entry.noise == "none":
+            np.testing.assert_array_equal(d, 0.0, err_msg=entry.name)
+        else:
+            amp = params.noise_pos_actor if entry.noise == "position" else params.noise_vel_actor
+            assert 0 < d.max() <= amp + 1e-6, entry.name
+
+
+def test_local_layout_names_every_observed_quantity(env3):
+    """The table's entries hold what their names say (read by name through slice_of), and cover the vector."""
+    params = env3.default_params.replace(team_size_min=2, team_size_max=3)
+    reset, _, clean = jitted(env3)
+    state, _ = reset(keys(4, 7), params)
+    obs = np.asarray(clean(state, params).local)
+    table = layout_table(LOCAL_LAYOUT)
+    assert sum(e["width"] for e in table) == LOCAL_SIZE == obs.shape[-1]
+    assert [e["start"] for e in table] == list(np.cumsum([0] + [e["width"] for e in table])[:-1])
+    assert all(e["meaning"] and e["units"] for e in table)
+    active = np.asarray(state.active)
+    hl = np.asarray(params.field_lengths)[np.asarray(state.field_level)] / 2
+    pos = obs[..., slice_of("position")]
+    np.testing.assert_allclose(pos[:, :3, 0][active[:, :3]], (np.asarray(state.pose[:, :3, 0]) / hl[:, None])
+                               [active[:, :3]], atol=1e-6)
+    np.testing.assert_array_equal(obs[..., slice_of("active")][..., 0], active.astype(np.float32))
+    own = np.where(np.arange(6) < 3, np.asarray(state.team_size)[:, :1], np.asarray(state.team_size)[:, 1:])
+    np.testing.assert_array_equal(obs[..., slice_of("team_counts")][..., 0], np.where(active, own, 0))
+    heading = obs[..., slice_of("heading")][active]
+    np.testing.assert_allclose(np.sum(heading ** 2, axis=-1), 1.0, atol=1e-5)
+    assert [e.name for e in ACTION_LAYOUT] == ["velocity", "yaw_rate", "kick"]
+    with pytest.raises(ValueError, match="no entry 'nothing' in the local layout"):
+        slice_of("nothing")
 
 
 def test_chunked_step_equals_unchunked_step():
@@ -742,7 +773,7 @@ def test_step_observation_from_the_carried_yaw_equals_a_fresh_observation():
     state, _ = jax.jit(env.reset)(keys, params)
     step = jax.jit(env.step)
     for t in range(6):                                                   # turning agents, growing history
-        actions = jax.random.uniform(jax.random.key(10 + t), (b, env.num_agents, 5), minval=-1.0, maxval=1.0)
+        actions = jax.random.uniform(jax.random.key(10 + t), (b, env.num_agents, ACTION_SIZE), minval=-1.0, maxval=1.0)
         state, obs, *_ = step(keys, state, actions, params)
     fresh = jax.jit(env.observe)(keys, state, params)
     assert np.ptp(np.asarray(state.pose[..., 2])) > 1.0

@@ -86,6 +86,7 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
     from marladona.train.adversary import get_adversary
     from marladona.train.config import PPOConfig, StageConfig, TrainConfig
     from marladona.train.runner import read_metrics, resolve_devices, train
+    from marladona.train.task import SoccerTask
 
     TINY = TrainConfig(
         num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3, devices=2,
@@ -100,10 +101,11 @@ DATA_PARALLEL_SCRIPT = textwrap.dedent("""
 
     # One rollout's samples, on one device.
     env, net, cfg = SoccerEnv(TINY.env), ActorCritic(TINY.network), TINY.ppo
-    state = ppo.init_train_state(jax.random.PRNGKey(0), env, TINY.env_params, net, cfg, TINY.num_envs)
-    _, _, transitions, _ = ppo.rollout(jax.random.PRNGKey(1), state.params, state.env_state, state.obs,
-                                       TINY.env_params, env=env, network=net, adversary=get_adversary("bot"),
-                                       num_steps=cfg.num_steps)
+    task = SoccerTask(get_adversary("bot"))
+    state = ppo.init_train_state(jax.random.PRNGKey(0), env, TINY.env_params, net, cfg, TINY.num_envs, task)
+    _, _, _, transitions, _ = ppo.rollout(jax.random.PRNGKey(1), state.params, state.task, state.env_state,
+                                          state.obs, TINY.env_params, env=env, network=net, task=task,
+                                          num_steps=cfg.num_steps)
     # Advantage normalisation over both devices' games equals the one over all games.
     whole = ppo.make_batch(transitions, cfg)
     split_adv = jax.jit(jax.shard_map(lambda t: ppo.make_batch(t, cfg, "batch").advantage, mesh=mesh,

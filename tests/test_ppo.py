@@ -9,11 +9,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import struct
 from obs_factory import synthetic_obs
 from scipy import integrate, stats
 
+from marladona.env.state import AgentObs, Observation
 from marladona.policy.distribution import Beta
-from marladona.policy.gee import ActorCritic
+from marladona.policy.gee import ActorCritic, NetworkConfig
 from marladona.train import ppo
 from marladona.train.config import PPOConfig
 
@@ -239,3 +241,84 @@ def test_make_batch_normalises_over_active_samples_only():
     assert batch.mask.shape == (t * b * m,) and batch.actor_obs.mates.shape == (t * b * m, 3, 8)
     assert abs(adv.mean()) < 1e-5 and abs(adv.std() - 1.0) < 1e-3
     assert np.all(np.asarray(batch.advantage)[w == 0] == 0.0)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# train_epoch on a tiny environment that is not soccer: PPO sees only the env, the network and the task.
+@struct.dataclass
+class _TargetState:
+    target: jax.Array  # [B] the value the trainee must command
+    active: jax.Array  # [B, 2] slot 0 is the trainee, slot 1 an idle opponent
+
+
+class TargetEnv:
+    """One-step games: the trainee observes a target in {-0.5, 0.5} and is rewarded ``-(action - target)^2``."""
+
+    num_agents = 2
+
+    def _obs(self, state: _TargetState) -> Observation:
+        b = state.target.shape[0]
+        local = jnp.stack([state.target, jnp.ones_like(state.target)], -1)[:, None].repeat(2, axis=1)
+        none = jnp.zeros((b, 2, 1, 2))
+        agent = AgentObs(local=local, mates=none, mates_mask=jnp.zeros((b, 2, 1), bool), opps=none,
+                         opps_mask=jnp.zeros((b, 2, 1), bool))
+        return Observation(actor=agent, critic=agent)
+
+    def reset(self, keys, params):
+        del params
+        target = jax.vmap(lambda k: jnp.where(jax.random.bernoulli(k), 0.5, -0.5))(keys)
+        state = _TargetState(target=target, active=jnp.ones((keys.shape[0], 2), bool))
+        return state, self._obs(state)
+
+    def step(self, keys, state, actions, params):
+        reward = -jnp.square(actions[..., 0] - state.target[:, None])
+        done = jnp.ones(state.target.shape, bool)
+        next_state, next_obs = self.reset(keys, params)
+        info = {"final_obs": self._obs(state).critic}
+        return next_state, next_obs, reward, done, jnp.zeros_like(done), info
+
+
+class CountingTask:
+    """No opponent; the task counts its iterations and the games, and picks minibatch size ``iteration % 2``."""
+
+    def init_state(self, params, num_games):
+        return jnp.zeros((), jnp.int32)
+
+    def env_params(self, state, env_params):
+        return env_params
+
+    def act_opponents(self, state, key, obs, env_params):
+        return jnp.zeros(obs.local.shape[:-1] + (1,))
+
+    def observe_step(self, state, key, info, done, mask):
+        return state, {"games": jnp.sum(done.astype(jnp.float32))}
+
+    def update(self, state, stats, params, env_state, env_params):
+        return state + 1, {"task/iterations": (state + 1).astype(jnp.float32)}
+
+    def minibatch_choice(self, state):
+        return state % 2
+
+
+TARGET_NET = ActorCritic(NetworkConfig(encoder_hidden=(8,), encoder_features=4, mlp_hidden=(32,)), action_size=1)
+TARGET_PPO = PPOConfig(num_steps=4, num_epochs=4, num_minibatches=2, learning_rate=3e-3, gradient_chunk=64,
+                       entropy_coef=0.0)
+
+
+def test_train_epoch_learns_a_task_that_is_not_soccer():
+    """40 iterations on :class:`TargetEnv`; the task alternates the minibatch rows between 64 (4 steps for the
+    256 samples of an iteration) and 128 (the configured 2)."""
+    env, task = TargetEnv(), CountingTask()
+    epoch = ppo.make_train_epoch(env, TARGET_NET, task, TARGET_PPO, (64, 128))
+    state = ppo.init_train_state(jax.random.PRNGKey(0), env, None, TARGET_NET, TARGET_PPO, 64, task)
+    rewards, steps = [], []
+    for _ in range(40):
+        state, metrics = epoch(state, None)
+        rewards.append(float(metrics["reward"] / metrics["agent_steps"]))
+        steps.append(float(metrics["train/minibatches"]))
+    assert int(state.task) == 40 and float(metrics["task/iterations"]) == 40  # the task's state and metrics
+    assert float(metrics["games"]) == 64 * 4 and float(metrics["agent_steps"]) == 64 * 4  # one trainee per game
+    assert steps[:4] == [4 * 4, 4 * 2, 4 * 4, 4 * 2]
+    # A broad Beta around 0 scores about -(0.25 + its variance); the trained policy follows the target.
+    assert np.mean(rewards[:3]) < -0.3, rewards[:3]
+    assert np.mean(rewards[-3:]) > -0.1, rewards[-3:]

@@ -18,9 +18,10 @@ from marladona.env.params import EnvParams
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import curriculum, ppo
-from marladona.train.adversary import StaticShare, get_adversary
+from marladona.train.adversary import get_adversary
 from marladona.train.config import PPOConfig, StageConfig, TrainConfig
 from marladona.train.runner import Trainer, load_run_config, read_metrics, train
+from marladona.train.task import SoccerTask
 
 DENSE = ("ball_to_goal", "base_to_ball", "ball_direction")
 
@@ -77,7 +78,8 @@ def _epochs(blue_scores: bool, iterations: int = 2, resume_dir=None):
     there, saved and loaded, after every epoch)."""
     env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
     net = ActorCritic()
-    state = ppo.init_train_state(jax.random.PRNGKey(0), env, PARAMS, net, PPO, 4, STAGES)
+    task = SoccerTask(get_adversary("static"), STAGES)
+    state = ppo.init_train_state(jax.random.PRNGKey(0), env, PARAMS, net, PPO, 4, task)
     hl = PARAMS.field_lengths[0] / 2
     side = 1.0 if blue_scores else -1.0
     pose = jnp.asarray([[[-1.0, 1.0, 0.0], [0.0, -2.0, 0.0], [1.0, 1.0, np.pi], [0.0, 2.0, 0.0]]] * 4)
@@ -86,7 +88,7 @@ def _epochs(blue_scores: bool, iterations: int = 2, resume_dir=None):
                           params=PARAMS)
     obs = env.observe(jax.random.split(jax.random.PRNGKey(1), 4), game, PARAMS)
     state = state.replace(env_state=game, obs=obs)
-    epoch = ppo.make_train_epoch(env, net, get_adversary("static"), PPO, None, 1, STAGES)
+    epoch = ppo.make_train_epoch(env, net, task, PPO)
     history = []
     for k in range(iterations):
         state, metrics = epoch(state, PARAMS)
@@ -111,7 +113,7 @@ def test_won_games_trigger_the_next_stage_whose_settings_reach_the_games():
     np.testing.assert_array_equal(sizes2, 2)  # every game restarted within its 8 steps, now 2v2
     for k in DENSE:
         assert float(m2[f"reward/{k}"]) == 0.0  # dense_scale 0 of stage 1
-    assert int(state.stage.stage) == 1
+    assert int(state.task.stage.stage) == 1
 
 
 def test_a_checkpoint_taken_after_the_trigger_resumes_in_the_new_stage(tmp_path):
@@ -142,12 +144,14 @@ def test_a_stage_changes_the_share_of_standing_red_teams():
     params = PARAMS.replace(episode_length_s=30.0)
     env = marladona.SoccerEnv(EnvConfig(max_team_size=1))
     net = ActorCritic()
-    epoch = ppo.make_train_epoch(env, net, StaticShare(get_adversary("bot"), 1.0), PPO, None, 1, stages)
-    state = ppo.init_train_state(jax.random.PRNGKey(2), env, params, net, PPO, 8, stages)
+    task = SoccerTask(get_adversary("bot"), stages, static_share=1.0)
+    epoch = ppo.make_train_epoch(env, net, task, PPO)
+    state = ppo.init_train_state(jax.random.PRNGKey(2), env, params, net, PPO, 8, task)
     red = np.asarray(state.env_state.pose[:, 1])
     after0, _ = epoch(state, params)
     np.testing.assert_allclose(np.asarray(after0.env_state.pose[:, 1]), red, atol=1e-6)
-    after1, _ = epoch(state.replace(stage=state.stage.replace(stage=jnp.int32(1))), params)
+    after1, _ = epoch(state.replace(task=state.task.replace(stage=state.task.stage.replace(stage=jnp.int32(1)))),
+                      params)
     moved = np.linalg.norm(np.asarray(after1.env_state.pose[:, 1, :2]) - red[:, :2], axis=-1)
     assert moved.min() > 0.05, moved  # the bot runs for the ball in every game
 
@@ -159,7 +163,7 @@ def test_lost_games_keep_the_run_at_its_stage():
     for metrics, sizes in history:
         assert float(metrics["curriculum/stage"]) == 0
         np.testing.assert_array_equal(sizes, 1)
-    assert int(state.stage.stage) == 0
+    assert int(state.task.stage.stage) == 0
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -193,10 +197,10 @@ def test_runs_saved_before_stages_resume_at_stage_zero(tmp_path):
     ckpt = ckpt_lib.list_checkpoints(run)[-1]
     state_file = ckpt / "train_state.msgpack"
     raw = serialization.msgpack_restore(state_file.read_bytes())
-    del raw["stage"]
+    del raw["task"]
     state_file.write_bytes(serialization.msgpack_serialize(raw))
     assert load_run_config(run).stages == StageConfig.off()
     state, _ = train(dataclasses.replace(config, run_dir=None, resume=str(run), iterations=2))
-    assert int(state.iteration) == 2 and int(state.stage.stage) == 0
+    assert int(state.iteration) == 2 and int(state.task.stage.stage) == 0
     assert [m["train/iteration"] for m in read_metrics(run)] == [1, 2]
     assert Trainer(load_run_config(run)).config.stages.num_stages == 0

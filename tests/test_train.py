@@ -18,14 +18,18 @@ from marladona.env.params import EnvParams
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
-from marladona.train.adversary import StaticShare, get_adversary
-from marladona.train.config import PPOConfig, StageConfig, TrainConfig, config_from_dict, config_to_dict
+from marladona.train.adversary import get_adversary
+from marladona.train.config import PPOConfig, SelfPlayConfig, StageConfig, TrainConfig, config_from_dict, config_to_dict
 from marladona.train.runner import read_metrics, train
+from marladona.train.task import SoccerTask
 
 TINY = TrainConfig(
-    num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3,
+    num_envs=8, iterations=4, checkpoint_every=2, keep_checkpoints=0, progress=False, seed=3, static_share=0.25,
     env=EnvConfig(max_team_size=2), env_params=EnvParams(team_size_min=1, team_size_max=2),
     stages=StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,), static_share=(0.25,)),
+    # A trigger threshold of 0: the current policy joins the buffer every second iteration.
+    selfplay=SelfPlayConfig(buffer_size=2, trigger_win_rate=0.0, window=1, min_iterations=2, start_stage=0,
+                            share=(0.5,)),
     ppo=PPOConfig(num_steps=8, num_epochs=2, num_minibatches=2, gradient_chunk=32))
 
 
@@ -50,12 +54,21 @@ def test_resume_continues_exactly(runs):
     assert _leaves_equal(straight.opt_state, resumed.opt_state)
     assert _leaves_equal(straight.env_state, resumed.env_state)
     assert _leaves_equal(straight.key, resumed.key)
-    assert _leaves_equal(straight.stage, resumed.stage)
+    assert _leaves_equal(straight.task, resumed.task)
+    # The resumed checkpoint (iteration 2) held a non-empty self-play buffer; the run went on adding to it.
+    assert int(resumed.task.selfplay.count) == 2 and int(resumed.task.selfplay.added) == 2
+    assert bool(resumed.task.selfplay.dense_off)
+    np.testing.assert_array_equal(np.asarray(resumed.task.selfplay.params["mlp_0"]["kernel"][1]),
+                                  np.asarray(resumed.params["actor"]["mlp_0"]["kernel"]))  # the last addition
     assert float(straight.learning_rate) == float(resumed.learning_rate)
     a, b = read_metrics(root / "straight"), read_metrics(root / "halves")
     assert [m["train/iteration"] for m in b] == [1, 2, 3, 4]
+    assert [m["selfplay/added"] for m in b] == [0, 1, 0, 1]
+    assert [m["selfplay/buffer_size"] for m in b] == [0, 1, 1, 2]
+    assert [m["selfplay/dense_removed"] for m in b] == [0, 1, 1, 1]
     for ma, mb in zip(a, b, strict=True):
-        for key in ("loss/total", "loss/kl", "train/learning_rate", "game/games", "reward/total"):
+        for key in ("loss/total", "loss/kl", "train/learning_rate", "game/games", "reward/total",
+                    "selfplay/win_rate"):
             assert ma[key] == mb[key] or (ma[key] is None and mb[key] is None), key
 
 
@@ -116,7 +129,7 @@ def test_checkpoint_round_trip(runs, tmp_path):
     # The loaded policy acts: deterministic Beta means in [-1, 1] for every slot.
     env = marladona.SoccerEnv(TINY.env)
     _, obs = env.reset(jax.random.split(jax.random.PRNGKey(0), 3), TINY.env_params)
-    act = newest.policy(obs.actor)
+    act = newest.policy(None, obs.actor)
     assert act.shape == (3, env.num_agents, 5) and float(jnp.max(jnp.abs(act))) <= 1.0
     # Policy-only checkpoints cannot be resumed; a missing path is a clear error.
     with pytest.raises(FileNotFoundError, match="resumed"):
@@ -162,12 +175,14 @@ def test_static_share_stills_the_first_games_only():
     params = env.default_params
     _, obs = env.reset(jax.random.split(jax.random.PRNGKey(4), 8), params)
     bot = get_adversary("bot")
-    mixed = StaticShare(bot, 0.3)  # ceil(0.3 * 8) = 3 static games
-    full, part = bot(None, obs.actor, params), jax.jit(mixed)(None, obs.actor, params)
+    task = SoccerTask(bot, static_share=0.3)  # ceil(0.3 * 8) = 3 static games
+    act = jax.jit(lambda o: task.act_opponents(task.init_state(None, 8), None, o, params))
+    full, part = bot(None, obs.actor, params), act(obs.actor)
     assert float(jnp.abs(full[:3]).max()) > 0.1  # the bot does move in those games
     np.testing.assert_array_equal(np.asarray(part[:3]), 0.0)
     np.testing.assert_allclose(np.asarray(part[3:]), np.asarray(full[3:]), atol=1e-5)
-    assert StaticShare(bot, 0.3) == mixed and hash(StaticShare(bot, 0.3)) == hash(mixed)  # one compiled epoch
+    same = SoccerTask(bot, static_share=0.3)
+    assert same == task and hash(same) == hash(task)  # one compiled epoch
 
 
 def test_logged_outcomes_come_from_the_finished_games():
@@ -188,9 +203,10 @@ def test_logged_outcomes_come_from_the_finished_games():
     obs = env.observe(jax.random.split(jax.random.PRNGKey(0), 4), state, params)
     net = ActorCritic()
     net_params = net.init(jax.random.PRNGKey(1), jax.tree.map(lambda x: x[:, :1], obs.actor))
-    static = get_adversary("static")
-    env_state, _, transitions, stats = ppo.rollout(jax.random.PRNGKey(2), net_params, state, obs, params,
-                                                   env=env, network=net, adversary=static, num_steps=3)
+    task = SoccerTask(get_adversary("static"))
+    _, env_state, _, transitions, stats = ppo.rollout(jax.random.PRNGKey(2), net_params, task.init_state(None, 4),
+                                                      state, obs, params, env=env, network=net, task=task,
+                                                      num_steps=3)
     # Wins moved the field level up (0 -> 1) and the ball towards the centre (5 -> 6); losses moved the ball
     # deeper into blue's half (5 -> 4) and kept the field at its lowest level. (No game ends again in 3 steps.)
     np.testing.assert_array_equal(np.asarray(env_state.field_level), [1, 1, 0, 0])
@@ -214,10 +230,10 @@ def test_rollout_counts_match_the_terminal_flags():
     state, obs = env.reset(jax.random.split(jax.random.PRNGKey(5), 16), params)
     net = ActorCritic()
     net_params = net.init(jax.random.PRNGKey(1), jax.tree.map(lambda x: x[:, :1], obs.actor))
-    bot = get_adversary("bot")
-    _, _, tr, stats = jax.jit(ppo.rollout, static_argnames=("env", "network", "adversary", "num_steps"))(
-        jax.random.PRNGKey(2), net_params, state, obs, params, env=env, network=net, adversary=bot,
-        num_steps=120)
+    task = SoccerTask(get_adversary("bot"))
+    _, _, _, tr, stats = jax.jit(ppo.rollout, static_argnames=("env", "network", "task", "num_steps"))(
+        jax.random.PRNGKey(2), net_params, task.init_state(None, 16), state, obs, params, env=env, network=net,
+        task=task, num_steps=120)
     terminated, truncated = int(jnp.sum(tr.terminated)), int(jnp.sum(tr.truncated))
     assert truncated > 0  # 8 s games: 100 steps, so every game ended at least once
     assert float(stats["games"]) == terminated + truncated

@@ -16,17 +16,17 @@ import numpy as np
 
 import marladona
 from marladona.config import check_int, check_range
+from marladona.policy.interface import team_actions
 
 
 def _policy(name: str):
-    if name == "bot":
-        from marladona.policy.bot import bot_policy
-        return lambda obs, key: bot_policy(obs)
-    if name == "random":
-        return lambda obs, key: jax.random.uniform(key, obs.local.shape[:2] + (5,), minval=-1.0, maxval=1.0)
-    if name == "static":
-        return lambda obs, key: jnp.zeros(obs.local.shape[:2] + (5,))
-    raise ValueError(f"--blue/--red={name!r} must be one of bot, random, static")
+    from marladona.policy.bot import bot_policy
+    from marladona.policy.interface import random_policy, static_policy
+
+    policies = {"bot": bot_policy, "random": random_policy, "static": static_policy}
+    if name not in policies:
+        raise ValueError(f"--blue/--red={name!r} must be one of bot, random, static")
+    return policies[name]
 
 
 def run_demo(games: int = 64, team_size: int = 3, seconds: float = 30.0, blue: str = "bot", red: str = "random",
@@ -39,13 +39,12 @@ def run_demo(games: int = 64, team_size: int = 3, seconds: float = 30.0, blue: s
     params = env.default_params.replace(team_size_min=team_size, team_size_max=team_size,
                                         field_level_min=field_level, field_level_max=field_level)
     params.validate(env.config)
-    m = team_size
     pol_blue, pol_red = _policy(blue), _policy(red)
 
     @jax.jit
     def play(key, state, obs):
         k_step, k_blue, k_red = jax.random.split(key, 3)
-        act = jnp.concatenate([pol_blue(obs.actor, k_blue)[:, :m], pol_red(obs.actor, k_red)[:, m:]], 1)
+        act = team_actions(k_blue, k_red, obs.actor, params, pol_blue, pol_red)
         return env.step(jax.random.split(k_step, games), state, act, params)
 
     key = jax.random.key(seed)

@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from marladona.env.layout import ACTION_LAYOUT, LOCAL_LAYOUT, NEIGHBOUR_LAYOUT, NEIGHBOUR_STEP_SIZE, layout_array
 from marladona.env.state import AgentObs, GameState
 
 
@@ -131,21 +132,20 @@ def swap_sides(state: GameState) -> GameState:
     )
 
 
-# Sign patterns of the y-mirror. Local obs: pose (x, y, sin, cos), vel (vx, vy, w), ball (x, y), ball vel
-# (vx, vy), field info (symmetric, unchanged), counts (unchanged).
-LOCAL_MIRROR_SIGN = np.array([1, -1, -1, 1, 1, -1, -1, 1, -1, 1, -1, 1, 1, 1, 1, 1, 1, 1], np.float32)
-NEIGHBOUR_MIRROR_SIGN = np.array([1, -1, -1, 1], np.float32)  # per history step: x, y, sin, cos
-ACTION_MIRROR_SIGN = np.array([1, -1, -1, 1, -1], np.float32)  # vx, vy, w, kx, ky
+# Sign patterns of the y-mirror, from the layout tables.
+LOCAL_MIRROR_SIGN = layout_array(LOCAL_LAYOUT, "mirror")
+NEIGHBOUR_MIRROR_SIGN = layout_array(NEIGHBOUR_LAYOUT, "mirror")  # per history step
+ACTION_MIRROR_SIGN = layout_array(ACTION_LAYOUT, "mirror")
 
 
 def mirror_obs_y(obs: AgentObs) -> AgentObs:
     """The observation of the y-mirrored world (the neighbour order is unchanged: distances are invariant)."""
-    history = obs.mates.shape[-1] // 4
+    history = obs.mates.shape[-1] // NEIGHBOUR_STEP_SIZE
     nb_sign = jnp.asarray(np.tile(NEIGHBOUR_MIRROR_SIGN, history))
     return obs.replace(local=obs.local * jnp.asarray(LOCAL_MIRROR_SIGN), mates=obs.mates * nb_sign,
                        opps=obs.opps * nb_sign)
 
 
 def mirror_actions_y(actions: jax.Array) -> jax.Array:
-    """Actions ``[..., 5]`` of the y-mirrored world."""
+    """Actions ``[..., ACTION_SIZE]`` of the y-mirrored world."""
     return actions * jnp.asarray(ACTION_MIRROR_SIGN)

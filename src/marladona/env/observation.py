@@ -1,7 +1,9 @@
 """Observations (the paper's Table 1) in each agent's team frame, with actor and critic noise.
 
 Red's team frame is the point reflection of the world (:mod:`marladona.env.frames`): normalised positions,
-sin / cos of the yaw and linear velocities change sign, yaw rates do not. Layout: docs/architecture.md.
+sin / cos of the yaw and linear velocities change sign, yaw rates do not. The layout of ``AgentObs.local``
+is the table :data:`LOCAL_LAYOUT` (:mod:`marladona.env.layout`): :func:`clean_observation` stacks its entries
+in the table's order and the actor noise of each entry is the table's noise kind.
 """
 
 from __future__ import annotations
@@ -14,8 +16,11 @@ import numpy as np
 
 from marladona.config import EnvConfig
 from marladona.env.frames import sincos, team_sign
+from marladona.env.layout import LOCAL_LAYOUT, LOCAL_SIZE, layout_array, slice_of
 from marladona.env.params import EnvParams
-from marladona.env.state import LOCAL_OBS_DIM, AgentObs
+from marladona.env.state import AgentObs
+
+__all__ = ["LOCAL_LAYOUT", "ObsInputs", "add_noise", "clean_observation", "slice_of", "uniform_pm1"]
 
 
 class ObsInputs(NamedTuple):
@@ -66,14 +71,20 @@ def clean_observation(x: ObsInputs, config: EnvConfig, params: EnvParams) -> Age
     own_count = jnp.minimum(size[team], cap)
     opp_count = jnp.minimum(size[1 - team], cap)
     sin_yaw, cos_yaw = sincos(yaw) if x.yaw_trig is None else (x.yaw_trig[0].T, x.yaw_trig[1].T)
-    local = jnp.stack([
-        sign * px / hl, sign * py / hw, sign * sin_yaw, sign * cos_yaw,
-        sign * vx, sign * vy, w,
-        sign * bx / hl * ones, sign * by / hw * ones, sign * bvx * ones, sign * bvy * ones,
-        ghw / hw * ones, -ghw / hw * ones, hl / params.ref_half_length * ones, hw / params.ref_half_width * ones,
-        ones, own_count, opp_count,
-    ])                                                                   # [18, A, B]
-    assert local.shape[0] == LOCAL_OBS_DIM
+    entries = {
+        "position": (sign * px / hl, sign * py / hw),
+        "heading": (sign * sin_yaw, sign * cos_yaw),
+        "velocity": (sign * vx, sign * vy),
+        "yaw_rate": (w,),
+        "ball_position": (sign * bx / hl * ones, sign * by / hw * ones),
+        "ball_velocity": (sign * bvx * ones, sign * bvy * ones),
+        "goal_posts": (ghw / hw * ones, -ghw / hw * ones),
+        "field_size": (hl / params.ref_half_length * ones, hw / params.ref_half_width * ones),
+        "active": (ones,),
+        "team_counts": (own_count, opp_count),
+    }
+    local = jnp.stack([component for entry in LOCAL_LAYOUT for component in entries[entry.name]])  # [L, A, B]
+    assert local.shape[0] == LOCAL_SIZE
     local = jnp.where(active[None], local, 0.0)
     # --- neighbours ---------------------------------------------------------------------------------
     hist = jnp.concatenate([x.pose[:, None], x.pose_hist], axis=1)       # [B, H, A, 3]
@@ -110,8 +121,7 @@ def clean_observation(x: ObsInputs, config: EnvConfig, params: EnvParams) -> Age
                     opps_mask=opps_mask)
 
 
-_POS, _VEL = 0, 1
-_LOCAL_NOISE_KIND = np.array([_POS] * 4 + [_VEL] * 3 + [_POS] * 2 + [_VEL] * 2 + [-1] * 7)
+_LOCAL_NOISE_KIND = layout_array(LOCAL_LAYOUT, "noise")
 
 
 def _fmix32(h: jax.Array) -> jax.Array:
@@ -148,7 +158,8 @@ def add_noise(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp
 
 
 def _noisy(obs: AgentObs, active: jax.Array, key: jax.Array, pos_amp, vel_amp) -> AgentObs:
-    amp = jnp.where(_LOCAL_NOISE_KIND == _POS, pos_amp, jnp.where(_LOCAL_NOISE_KIND == _VEL, vel_amp, 0.0))
+    amp = jnp.where(_LOCAL_NOISE_KIND == "position", pos_amp,
+                    jnp.where(_LOCAL_NOISE_KIND == "velocity", vel_amp, 0.0))
     n_local = int(np.prod(obs.local.shape[1:]))
     n_nb = int(np.prod(obs.mates.shape[1:]))
     u = uniform_pm1(key, (n_local + 2 * n_nb,))

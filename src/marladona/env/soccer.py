@@ -12,10 +12,9 @@ import numpy as np
 from marladona.config import EnvConfig
 from marladona.env import observation as obs_lib
 from marladona.env import physics, referee, reward, spawn
+from marladona.env.layout import ACTION_SIZE
 from marladona.env.params import EnvParams
 from marladona.env.state import AgentObs, ExternalControl, GameState, GameStats, Observation
-
-ACTION_DIM = 5
 
 
 def as_keys(keys: Any, batch: int | None = None) -> jax.Array:
@@ -65,7 +64,7 @@ class SoccerEnv:
 
     @property
     def action_dim(self) -> int:
-        return ACTION_DIM
+        return ACTION_SIZE
 
     @property
     def default_params(self) -> EnvParams:
@@ -218,8 +217,8 @@ class SoccerEnv:
         batch, a = state.batch_size, self.num_agents
         keys = as_keys(keys, batch)
         actions = jnp.asarray(actions, jnp.float32)
-        if actions.shape != (batch, a, ACTION_DIM):
-            raise ValueError(f"actions must have shape [B, A, 5] = {(batch, a, ACTION_DIM)}; got "
+        if actions.shape != (batch, a, ACTION_SIZE):
+            raise ValueError(f"actions must have shape [B, A, ACTION_SIZE] = {(batch, a, ACTION_SIZE)}; got "
                              f"{tuple(actions.shape)}")
         if external is None:
             external = ExternalControl.none(batch, a)

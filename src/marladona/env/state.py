@@ -66,8 +66,8 @@ class GameState:
 class AgentObs:
     """Observation of every agent slot (see docs/architecture.md for the layout)."""
 
-    local: jax.Array       # [B, A, 18]
-    mates: jax.Array       # [B, A, N, 4H]
+    local: jax.Array       # [B, A, L] entries of marladona.env.layout.LOCAL_LAYOUT
+    mates: jax.Array       # [B, A, N, 4H] H steps of marladona.env.layout.NEIGHBOUR_LAYOUT, newest first
     mates_mask: jax.Array  # [B, A, N] bool
     opps: jax.Array        # [B, A, N, 4H]
     opps_mask: jax.Array   # [B, A, N] bool
@@ -94,15 +94,3 @@ class ExternalControl:
         return ExternalControl(agent_mask=jnp.zeros((batch, num_agents), bool),
                                agent_vel=jnp.zeros((batch, num_agents, 3), jnp.float32),
                                ball_dv=jnp.zeros((batch, 2), jnp.float32))
-
-
-LOCAL_OBS_DIM = 18
-LOCAL_OBS_FIELDS = {
-    "pose": slice(0, 4),
-    "vel": slice(4, 7),
-    "ball_pos": slice(7, 9),
-    "ball_vel": slice(9, 11),
-    "field_info": slice(11, 16),
-    "counts": slice(16, 18),
-}
-"""Named slices of ``AgentObs.local``."""

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 
 from marladona.env.soccer import SoccerEnv
 from marladona.policy.gee import ActorCritic
+from marladona.policy.interface import join_teams
 from marladona.train.adversary import get_adversary
 from marladona.train.config import TrainConfig
 
@@ -33,9 +34,9 @@ def _play(key_games: jax.Array, params: Any, env_params: Any, field_level: jax.A
         state, obs, finished, score, length = carry
         key_adversary, key_env = jax.random.split(key_step)
         blue = network.deterministic_action(params, jax.tree.map(lambda x: x[:, :num_blue], obs.actor))
-        red = adversary(key_adversary, obs.actor, env_params)[:, num_blue:]
+        red = adversary(key_adversary, obs.actor, env_params)
         state, obs, _, terminated, truncated, info = env.step(
-            jax.random.split(key_env, num_games), state, jnp.concatenate([blue, red], axis=1), env_params)
+            jax.random.split(key_env, num_games), state, join_teams(blue, red), env_params)
         first = (terminated | truncated) & ~finished
         score = jnp.where(first[:, None], info["episode"].score, score)
         length = jnp.where(first, info["episode"].length, length)

@@ -2,7 +2,9 @@
 
 The bot acts from the actor observation alone (:class:`marladona.env.state.AgentObs`), in each agent's team
 frame (own goal at -x, opponent goal at +x), so the same function drives blue and red and any team size
-1..11. It is deterministic; the ``key`` argument exists only so that it has the signature of a learned policy.
+1..11. :func:`bot_policy` has the common policy signature ``(key, obs, env_params) -> actions``
+(:mod:`marladona.policy.interface`); its constants come from the environment's parameters
+(:meth:`BotParams.from_env`) unless given. It is deterministic; the key is unused.
 
 Roles, decided independently by every agent from what it observes (itself plus its ``N`` observed teammates):
 
@@ -41,7 +43,19 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from marladona.env.state import LOCAL_OBS_FIELDS, AgentObs
+from marladona.env.layout import ACTION_LAYOUT, index_of
+from marladona.env.state import AgentObs
+
+_ACTIVE_FLAG = 0.5
+"""The local observation's ``active`` entry is 1 for a player and 0 for an empty slot; above this it is one."""
+_MIN_HALF_SIZE = 1e-3
+"""Floor (m) of the field half sizes decoded from the observation (an empty slot observes zeros)."""
+_FAR = 1e6
+"""Distance (m) standing in for "no such neighbour" in the minimum / argmin over neighbours."""
+_EPS = 1e-9
+"""Floor of squared lengths and norms that are divided by."""
+_MIN_SEPARATION = 1e-6
+"""Floor (m) of the distance to a teammate in the defenders' repulsion (coincident agents)."""
 
 
 @struct.dataclass
@@ -100,6 +114,14 @@ class BotParams:
     """Defenders closer than this to an observed teammate (m) are pushed apart."""
     separation_gain: float = 1.0
     """Repulsion speed per metre of intrusion (m/s per m)."""
+    keeper_min_team: int = struct.field(pytree_node=False, default=2)
+    """A team fields a keeper when it has at least this many active players (observed count; static)."""
+    centre_preference: float = 0.01
+    """Shot score deducted per unit of a candidate's offset from the goal centre (in units of ``shot_spread``
+    goal half widths): among equally clear shot points the central one wins."""
+    approach_speed: float = 0.05
+    """The keeper predicts where the ball crosses its goal line when the ball moves toward the goal faster than
+    this (m/s); it also floors the closing speed of that prediction."""
 
     @classmethod
     def from_env(cls, env_params, **overrides) -> BotParams:
@@ -147,53 +169,56 @@ def _kick_action(dx: jax.Array, dy: jax.Array, p: BotParams) -> tuple[jax.Array,
     """Body-frame kick direction -> the strongest kick whose commanded ball velocity has that direction."""
     u = dx / p.kick_speed_forward
     v = dy / p.kick_speed_lateral
-    n = jnp.maximum(jnp.hypot(u, v), 1e-9)
+    n = jnp.maximum(jnp.hypot(u, v), _EPS)
     return disc_to_square(u / n, v / n)
 
 
 def _segment_distance(px, py, ax, ay, bx, by):
     """Distance from point p to segment a-b (broadcasting)."""
     ex, ey = bx - ax, by - ay
-    t = jnp.clip(((px - ax) * ex + (py - ay) * ey) / jnp.maximum(ex * ex + ey * ey, 1e-9), 0.0, 1.0)
+    t = jnp.clip(((px - ax) * ex + (py - ay) * ey) / jnp.maximum(ex * ex + ey * ey, _EPS), 0.0, 1.0)
     return jnp.hypot(px - ax - t * ex, py - ay - t * ey)
 
 
 # --- the policy -----------------------------------------------------------------------------------------
 
-def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | None = None) -> jax.Array:
-    """Actions ``[B, A, 5]`` in [-1, 1] (v_x, v_y, v_theta, k_x, k_y; body frame) for every agent slot.
+def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams | None = None) -> jax.Array:
+    """Actions ``[B, A, ACTION_SIZE]`` in [-1, 1] (v_x, v_y, v_theta, k_x, k_y; body frame) for every agent slot.
 
-    ``obs`` is an :class:`AgentObs` (``local [B, A, 18]``, neighbours ``[B, A, N, 4H]`` with masks). Inactive
-    slots (all-zero observation) get zero actions. ``key`` is unused (the bot is deterministic).
+    ``obs`` is an :class:`AgentObs` (``local [B, A, L]``, neighbours ``[B, A, N, 4H]`` with masks). Inactive
+    slots (all-zero observation) get zero actions. ``key`` is unused (the bot is deterministic). ``bot``: the
+    bot's constants, by default ``BotParams.from_env(env_params)`` (speed limits, kick speeds and reference
+    field of the environment the actions are for).
     """
     del key
-    p = BotParams() if params is None else params
+    p = BotParams.from_env(env_params) if bot is None else bot
     loc = obs.local
-    fi = loc[..., LOCAL_OBS_FIELDS["field_info"]]
-    active = fi[..., 4] > 0.5                                                   # [B, A]
-    hl = jnp.maximum(fi[..., 2] * p.ref_half_length, 1e-3)
-    hw = jnp.maximum(fi[..., 3] * p.ref_half_width, 1e-3)
-    ghw = jnp.abs(fi[..., 0]) * hw
-    n_team = loc[..., LOCAL_OBS_FIELDS["counts"]][..., 0]
+    at = index_of
+    active = loc[..., at("active")] > _ACTIVE_FLAG                               # [B, A]
+    hl = jnp.maximum(loc[..., at("field_size", component=0)] * p.ref_half_length, _MIN_HALF_SIZE)
+    hw = jnp.maximum(loc[..., at("field_size", component=1)] * p.ref_half_width, _MIN_HALF_SIZE)
+    ghw = jnp.abs(loc[..., at("goal_posts")]) * hw
+    n_team = loc[..., at("team_counts")]
 
-    x, y = loc[..., 0] * hl, loc[..., 1] * hw
-    s, c = loc[..., 2], loc[..., 3]
-    bx, by = loc[..., 7] * hl, loc[..., 8] * hw
-    bvx, bvy = loc[..., 9], loc[..., 10]
+    x, y = loc[..., at("position")] * hl, loc[..., at("position", component=1)] * hw
+    s, c = loc[..., at("heading")], loc[..., at("heading", component=1)]
+    bx, by = loc[..., at("ball_position")] * hl, loc[..., at("ball_position", component=1)] * hw
+    bvx, bvy = loc[..., at("ball_velocity")], loc[..., at("ball_velocity", component=1)]
+    nx, ny = index_of("position", "neighbour"), index_of("position", "neighbour", 1)
 
     # Teammates / opponents (current poses, metres), [B, A, N].
     hl_n, hw_n = hl[..., None], hw[..., None]
-    mx, my = obs.mates[..., 0] * hl_n, obs.mates[..., 1] * hw_n
-    ox, oy = obs.opps[..., 0] * hl_n, obs.opps[..., 1] * hw_n
+    mx, my = obs.mates[..., nx] * hl_n, obs.mates[..., ny] * hw_n
+    ox, oy = obs.opps[..., nx] * hl_n, obs.opps[..., ny] * hw_n
     mmask, omask = obs.mates_mask, obs.opps_mask
-    big = jnp.float32(1e6)
+    big = jnp.float32(_FAR)
 
     # --- roles ------------------------------------------------------------------------------------------
     d_goal_self = jnp.hypot(x + hl, y)
     d_goal_mates = jnp.where(mmask, jnp.hypot(mx + hl_n, my), big)
     d_ball_self = jnp.hypot(bx - x, by - y)
     d_ball_mates = jnp.where(mmask, jnp.hypot(mx - bx[..., None], my - by[..., None]), big)
-    team_play = n_team > 1.5
+    team_play = n_team > p.keeper_min_team - 0.5
     is_keeper = team_play & (d_goal_self < jnp.min(d_goal_mates, axis=-1))
     # A non-keeper ignores the teammate it takes for the keeper (the observed one closest to the own goal).
     slot = jnp.arange(mmask.shape[-1])
@@ -211,7 +236,7 @@ def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | 
     clear = _segment_distance(ox[..., None, :], oy[..., None, :], bx[..., None, None], by[..., None, None],
                               tx_c[..., None], ty_c[..., None])                   # [B, A, K, N]
     clear = jnp.min(jnp.where(omask[..., None, :], clear, big), axis=-1)
-    score = jnp.minimum(clear, p.shot_clearance_cap) - 0.01 * jnp.abs(frac)
+    score = jnp.minimum(clear, p.shot_clearance_cap) - p.centre_preference * jnp.abs(frac)
     best = jnp.argmax(score, axis=-1)
     tx = jnp.take_along_axis(tx_c, best[..., None], axis=-1)[..., 0]
     ty = jnp.take_along_axis(ty_c, best[..., None], axis=-1)[..., 0]
@@ -233,8 +258,8 @@ def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | 
     d_ball_goal = jnp.hypot(bx + hl, by)
     ratio = jnp.clip(d_ball_goal, p.keeper_near, p.keeper_far) / p.keeper_far
     kx_t = ratio * (-hl + p.keeper_line_offset) + (1.0 - ratio) * bx
-    approaching = bvx < -0.05
-    t_cross = jnp.where(approaching, (bx + hl) / jnp.maximum(-bvx, 0.05), 0.0)
+    approaching = bvx < -p.approach_speed
+    t_cross = jnp.where(approaching, (bx + hl) / jnp.maximum(-bvx, p.approach_speed), 0.0)
     y_cross = jnp.where(approaching, by + bvy * t_cross, by)
     ky_t = jnp.clip(ratio * y_cross + (1.0 - ratio) * by, -ghw, ghw)
     kpx, kpy = _to_body(kx_t - x, ky_t - y, s, c)
@@ -242,7 +267,7 @@ def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | 
 
     # --- defender ---------------------------------------------------------------------------------------
     dmx, dmy = x[..., None] - mx, y[..., None] - my
-    dm = jnp.maximum(jnp.hypot(dmx, dmy), 1e-6)
+    dm = jnp.maximum(jnp.hypot(dmx, dmy), _MIN_SEPARATION)
     push = jnp.where(mmask, p.separation_gain * jnp.maximum(p.separation_distance - dm, 0.0) / dm, 0.0)
     dfx_t = 0.5 * (bx - hl) - x + jnp.sum(push * dmx, axis=-1)
     dfy_t = 0.5 * by - y + jnp.sum(push * dmy, axis=-1)
@@ -257,5 +282,6 @@ def bot_policy(obs: AgentObs, params: BotParams | None = None, key: jax.Array | 
     ax, ay = _move_action(vx, vy, p)
     aw = jnp.clip(p.yaw_gain * jnp.arctan2(rby, rbx) / p.max_yaw_rate, -1.0, 1.0)
     akx, aky = _kick_action(kdx, kdy, p)
-    act = jnp.stack([ax, ay, aw, akx, aky], axis=-1)
+    components = {"velocity": (ax, ay), "yaw_rate": (aw,), "kick": (akx, aky)}
+    act = jnp.stack([c for entry in ACTION_LAYOUT for c in components[entry.name]], axis=-1)
     return jnp.where(active[..., None], jnp.nan_to_num(act), 0.0)

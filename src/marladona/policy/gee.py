@@ -5,7 +5,8 @@ all neighbours of one entity type (teammates, opponents); masked max-pooling ove
 permutation-invariant code that does not depend on how many neighbours are present. The two codes are
 concatenated with the local observation and fed to an MLP.
 
-* **Actor**: the MLP outputs ``(alpha, beta)`` for each of the 5 actions; ``alpha, beta = softplus(z) + 1``.
+* **Actor**: the MLP outputs ``(alpha, beta)`` for each action component (``ACTION_SIZE`` by default);
+  ``alpha, beta = softplus(z) + 1``.
   This departs from the public code, which uses a plain softplus: with the ``+ 1`` every Beta is unimodal (or
   flat) with a bounded density, so log-probabilities and entropies stay finite at the action bounds and the
   policy cannot collapse onto an edge of [-1, 1] with an unbounded density.
@@ -32,10 +33,8 @@ import jax
 import jax.numpy as jnp
 
 from marladona.config import check_int
+from marladona.env.layout import ACTION_SIZE
 from marladona.policy.distribution import Beta
-
-NUM_ACTIONS = 5
-"""``(v_x, v_y, v_theta, k_x, k_y)``."""
 
 
 class EntityObs(Protocol):
@@ -139,16 +138,19 @@ class ActorCritic:
     All methods accept observations with any leading shape (e.g. ``[B, M]`` agents) and are jittable.
     """
 
-    def __init__(self, config: NetworkConfig = NetworkConfig()):
+    def __init__(self, config: NetworkConfig = NetworkConfig(), action_size: int = ACTION_SIZE):
         self.config = config
-        self.actor_net = GEENetwork(config, 2 * NUM_ACTIONS, config.actor_output_scale)
+        self.action_size = action_size
+        """Action components (the soccer action's ``ACTION_SIZE`` by default)."""
+        self.actor_net = GEENetwork(config, 2 * action_size, config.actor_output_scale)
         self.critic_net = GEENetwork(config, 1)
 
     def __eq__(self, other: object) -> bool:
-        return isinstance(other, ActorCritic) and other.config == self.config
+        return (isinstance(other, ActorCritic) and other.config == self.config
+                and other.action_size == self.action_size)
 
     def __hash__(self) -> int:  # usable as a static jit argument
-        return hash(self.config)
+        return hash((self.config, self.action_size))
 
     def init(self, key_init: jax.Array, obs: EntityObs) -> dict[str, Any]:
         """Fresh parameters for observations shaped like ``obs`` (only the trailing sizes matter)."""
@@ -157,21 +159,21 @@ class ActorCritic:
                 "critic": self.critic_net.init(key_critic, *_fields(obs))["params"]}
 
     def distribution(self, params: dict[str, Any], obs: EntityObs) -> Beta:
-        """Action distribution ``Beta(alpha, beta)`` with ``alpha, beta >= 1``, each ``[..., 5]``."""
+        """Action distribution ``Beta(alpha, beta)`` with ``alpha, beta >= 1``, each ``[..., action_size]``."""
         z = self.actor_net.apply({"params": params["actor"]}, *_fields(obs))
         conc = jax.nn.softplus(z) + 1.0
-        return Beta(alpha=conc[..., :NUM_ACTIONS], beta=conc[..., NUM_ACTIONS:])
+        return Beta(alpha=conc[..., :self.action_size], beta=conc[..., self.action_size:])
 
     def value(self, params: dict[str, Any], obs: EntityObs) -> jax.Array:
         """State value ``[...]`` from the critic observation."""
         return self.critic_net.apply({"params": params["critic"]}, *_fields(obs))[..., 0]
 
     def act(self, params: dict[str, Any], obs: EntityObs, key_action: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """Sampled actions ``[..., 5]`` in [-1, 1] and their joint log-probability ``[...]``."""
+        """Sampled actions ``[..., action_size]`` in [-1, 1] and their joint log-probability ``[...]``."""
         dist = self.distribution(params, obs)
         action = dist.sample(key_action)
         return action, dist.log_prob_sum(action)
 
     def deterministic_action(self, params: dict[str, Any], obs: EntityObs) -> jax.Array:
-        """The distribution's mean ``[..., 5]`` (as the public code's inference action)."""
+        """The distribution's mean ``[..., action_size]`` (as the public code's inference action)."""
         return self.distribution(params, obs).mean()

@@ -22,22 +22,20 @@ import numpy as np
 
 from marladona.config import EnvConfig
 from marladona.env import ExternalControl, SoccerEnv
+from marladona.env.layout import ACTION_SIZE
 from marladona.sim2d import bridge
 from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH
 from marladona.sim2d.world import World, WorldStep
 
 
-def _bot_policy(params):
-    from marladona.policy.bot import BotParams, bot_policy
-
-    bp = BotParams.from_env(params)
-    return lambda obs, key: bot_policy(obs, bp, key)
-
-
 def load_policy(blue: str, params):
-    """``(policy(obs: AgentObs, key) -> actions [B, A, 5], EnvConfig overrides)`` for ``--blue``."""
+    """``(policy, EnvConfig overrides)`` for ``--blue``; the policy has the common signature ``(key, obs,
+    env_params) -> actions [B, A, ACTION_SIZE]`` (:mod:`marladona.policy.interface`)."""
+    del params
     if blue == "bot":
-        return _bot_policy(params), {}
+        from marladona.policy.bot import bot_policy
+
+        return bot_policy, {}
     if blue in ("idle", "sim2d"):
         return None, {}
     try:
@@ -109,10 +107,10 @@ class EnvWorld(World):
         def step_fn(key, state, mask, agent_vel, ball_dv):
             k_obs, k_pol, k_step = jax.random.split(key, 3)
             if idle:
-                actions = jnp.zeros((1, A, 5), jnp.float32)
+                actions = jnp.zeros((1, A, ACTION_SIZE), jnp.float32)
             else:
                 obs = env.observe(k_obs[None], state, params)
-                actions = policy(obs.actor, k_pol)
+                actions = policy(k_pol, obs.actor, params)
             ext = ExternalControl(agent_mask=mask, agent_vel=agent_vel, ball_dv=ball_dv)
             state, _, _, _, _, info = env.step(k_step[None], state, actions, params, external=ext)
             return state, info["events"]

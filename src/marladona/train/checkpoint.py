@@ -5,7 +5,8 @@ A checkpoint is a directory::
     checkpoint.json      {"format": 1, "iteration": N, "config": <TrainConfig as JSON>}
     policy.msgpack       the network parameters {"actor": ..., "critic": ...}
     train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
-                         observations, RNG key, iteration; what ``--resume`` needs
+                         observations, RNG key, iteration, task state (curriculum stage, self-play buffer,
+                         dense-reward switch); what ``--resume`` needs
 
 It is written into a temporary sibling directory and renamed into place, so a crash never leaves a partial
 checkpoint behind; ``checkpoint.json`` is written last inside it. A run directory keeps its checkpoints in
@@ -151,10 +152,11 @@ class Checkpoint(NamedTuple):
 
         return ActorCritic(self.config.network)
 
-    def policy(self, obs: Any, key: jax.Array | None = None) -> jax.Array:
-        """Deterministic actions (the Beta means) ``[..., 5]`` for every agent of ``obs`` (an ``AgentObs``, each
-        slot in its own team frame); ``key`` is unused."""
-        del key
+    def policy(self, key: jax.Array | None, obs: Any, env_params: Any = None) -> jax.Array:
+        """Deterministic actions (the Beta means) ``[..., ACTION_SIZE]`` for every agent of ``obs`` (an
+        ``AgentObs``, each slot in its own team frame): the common policy signature
+        (:mod:`marladona.policy.interface`); ``key`` and ``env_params`` are unused."""
+        del key, env_params
         return self.network().deterministic_action(self.params, obs)
 
 
@@ -170,6 +172,13 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     return Checkpoint(params, config_from_saved(meta["config"]))
 
 
+def _fill_missing(saved: Any, fresh: Any) -> Any:
+    """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
+    if not isinstance(saved, dict) or not isinstance(fresh, dict):
+        return saved
+    return {**fresh, **{k: _fill_missing(v, fresh.get(k)) for k, v in saved.items()}}
+
+
 def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
     """Restore the full training state saved in a checkpoint into the structure of ``template`` (e.g. from
     ``jax.eval_shape``); returns ``(state, iteration)``."""
@@ -179,9 +188,12 @@ def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
         raise FileNotFoundError(f"{ckpt} holds only policy parameters (no {_STATE}); it cannot be resumed")
     host_template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), template)
     saved = serialization.msgpack_restore((ckpt / _STATE).read_bytes())
-    if isinstance(saved, dict) and "stage" not in saved and hasattr(template, "stage"):
-        # Saved before the staged curriculum existed: such runs have no stages, so stage 0 continues them.
-        saved["stage"] = serialization.to_state_dict(host_template.stage)
+    if isinstance(saved, dict) and "task" not in saved:
+        # Saved before the task state existed: its curriculum stage (if any) continues as the task's stage.
+        saved["task"] = {"stage": saved.pop("stage")} if "stage" in saved else {}
+    # Parts of the state added since the checkpoint was written start as in a fresh run (all zeros: stage 0, an
+    # empty self-play buffer, dense rewards on).
+    saved = _fill_missing(saved, serialization.to_state_dict(host_template))
     state = serialization.from_state_dict(host_template, saved)
     for want, got in zip(jax.tree.leaves(host_template), jax.tree.leaves(state), strict=True):
         if np.shape(want) != np.shape(got) or np.asarray(got).dtype != want.dtype:

@@ -152,6 +152,58 @@ class StageConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class SelfPlayConfig:
+    """Self-play (:mod:`marladona.train.selfplay`): a buffer of frozen past policies that play a share of the red
+    teams, filled when the trainee's average win rate against its adversaries reaches ``trigger_win_rate``."""
+
+    buffer_size: int = 8
+    """Frozen past policies held at most (the paper's 8); 0 turns self-play and its trigger off."""
+    trigger_win_rate: float = 0.75
+    """Average (over the adversaries met: standing teams, the bot, each buffer entry) of the trainee's win rate
+    over the last ``window`` iterations at which the current policy is added to the buffer (the paper's 75 %; 0
+    adds it every ``min_iterations``)."""
+    window: int = 20
+    """Iterations whose finished games the trigger's win rates cover (since the last addition)."""
+    min_iterations: int = 50
+    """Fewest iterations between two additions."""
+    share: tuple[float, ...] = (0.0, 0.0, 0.25)
+    """Share of the games played against the buffer in stage 0, 1, ... (the last value holds for the later
+    stages). These games follow the standing ones in the batch; the rest play TrainConfig.adversary, which also
+    plays the buffer's games while the buffer is empty."""
+    start_stage: int = 1
+    """First curriculum stage in which the trigger may fire (stage 0 of the default recipe plays standing red
+    teams only, whose defeat says little)."""
+    replacement: Literal["oldest", "easiest"] = "oldest"
+    """Entry a full buffer drops for a new policy: 'oldest' (first in, first out) or 'easiest' (the entry the
+    trainee beat at the highest rate in the trigger's window)."""
+    remove_dense: bool = True
+    """The first time the trigger fires, the dense reward terms are removed for the rest of the run (the paper;
+    EnvParams.dense_scale becomes 0 in every stage)."""
+
+    def __post_init__(self) -> None:
+        check_int("SelfPlayConfig.buffer_size", self.buffer_size, 0, 1024)
+        check_range("SelfPlayConfig.trigger_win_rate", self.trigger_win_rate, 0.0, 1.0)
+        check_int("SelfPlayConfig.window", self.window, 1, 100_000)
+        check_int("SelfPlayConfig.min_iterations", self.min_iterations, 0, 100_000_000)
+        if not self.share:
+            raise ValueError("SelfPlayConfig.share=() needs at least one entry (the share of stage 0)")
+        for k, share in enumerate(self.share):
+            check_range(f"SelfPlayConfig.share[{k}]", share, 0.0, 1.0)
+        check_int("SelfPlayConfig.start_stage", self.start_stage, 0, 10_000)
+        if self.replacement not in ("oldest", "easiest"):
+            raise ValueError(f"SelfPlayConfig.replacement={self.replacement!r} must be 'oldest' or 'easiest'")
+
+    @classmethod
+    def off(cls) -> SelfPlayConfig:
+        """No buffer, no trigger, dense rewards kept."""
+        return cls(buffer_size=0, share=(0.0,), remove_dense=False)
+
+    def share_of(self, stage: int) -> float:
+        """The buffer's share of the games in ``stage``."""
+        return self.share[min(stage, len(self.share) - 1)]
+
+
+@dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """A training run: blue (the trainee) plays red (the adversary) in ``num_envs`` parallel games."""
 
@@ -207,6 +259,8 @@ class TrainConfig:
     0 (deep in blue's half) to 10 (the centre); evaluation plays the top levels of both."""
     stages: StageConfig = StageConfig()
     """The staged curriculum: team sizes and dense rewards that change at a training win rate."""
+    selfplay: SelfPlayConfig = SelfPlayConfig()
+    """Self-play: frozen past policies as red teams, added at a win rate; removes the dense rewards."""
 
     def __post_init__(self) -> None:
         check_int("TrainConfig.iterations", self.iterations, 0, 100_000_000)
@@ -235,19 +289,37 @@ class TrainConfig:
                              "slots of one iteration (num_envs * max_team_size * num_steps)")
         self.env_params.validate(self.env)
         self.stages.validate(self.env)
+        for k in range(self.stages.num_stages + 1):
+            static = self.static_share if k == 0 or not self.stages.static_share else self.stages.static_share[k - 1]
+            if static + self.selfplay.share_of(k) > 1.0 + 1e-9:
+                raise ValueError(f"stage {k}: the static share {static} plus SelfPlayConfig.share "
+                                 f"{self.selfplay.share_of(k)} exceed 1")
 
     @property
     def expected_active_samples(self) -> float:
-        """Expected active blue agent-steps per iteration (team sizes uniform in the params' range)."""
-        mean_team = 0.5 * (self.env_params.team_size_min + self.env_params.team_size_max)
-        return self.num_envs * self.ppo.num_steps * mean_team
+        """Expected active blue agent-steps per iteration in stage 0 (team sizes uniform in the params' range)."""
+        return self._expected_active(self.env_params.team_size_min, self.env_params.team_size_max)
+
+    def _expected_active(self, team_size_min: int, team_size_max: int) -> float:
+        return self.num_envs * self.ppo.num_steps * (0.5 * (team_size_min + team_size_max))
+
+    def _minibatch_rows(self, expected_active: float) -> int:
+        per = math.ceil(1.03 * expected_active / self.ppo.num_minibatches)
+        return min(per, math.ceil(self.samples_per_iteration / self.ppo.num_minibatches))
 
     @property
     def minibatch_size(self) -> int:
-        """Rows computed per minibatch step: the expected active samples per minibatch plus 3 %, so that an
-        epoch is usually exactly ``ppo.num_minibatches`` steps while the inactive slots are skipped."""
-        per = math.ceil(1.03 * self.expected_active_samples / self.ppo.num_minibatches)
-        return min(per, math.ceil(self.samples_per_iteration / self.ppo.num_minibatches))
+        """Rows computed per minibatch step in stage 0 (:attr:`minibatch_sizes`)."""
+        return self.minibatch_sizes[0]
+
+    @property
+    def minibatch_sizes(self) -> tuple[int, ...]:
+        """Rows computed per minibatch step in each curriculum stage (stage 0 first): the expected active
+        samples per minibatch of that stage's team sizes plus 3 %, so that an epoch is usually exactly
+        ``ppo.num_minibatches`` steps in every stage while the inactive slots are skipped."""
+        ranges = [(self.env_params.team_size_min, self.env_params.team_size_max),
+                  *zip(self.stages.team_size_min, self.stages.team_size_max, strict=True)]
+        return tuple(self._minibatch_rows(self._expected_active(lo, hi)) for lo, hi in ranges)
 
     @property
     def samples_per_iteration(self) -> int:

@@ -2,9 +2,8 @@
 
 The pieces are small top-level functions, each testable alone:
 
-* :func:`rollout`: ``lax.scan`` over ``num_steps`` control steps; blue samples from the GEE actor, red from the
-  adversary; stores blue's transitions and sums the finished games' outcomes (from ``info["episode"]``, the
-  pre-reset game).
+* :func:`rollout`: ``lax.scan`` over ``num_steps`` control steps; the trainee samples from the GEE actor, the
+  opponents act as the task says; stores the trainee's transitions and sums the task's step statistics.
 * :func:`compute_gae`: GAE that bootstraps on truncation (from the value of ``info["final_obs"]``) and not on
   termination.
 * :func:`ppo_loss`: clipped surrogate + clipped value loss - entropy bonus, masked to active agents.
@@ -12,16 +11,21 @@ The pieces are small top-level functions, each testable alone:
   first, rsl_rl's rule) / one pass over the shuffled minibatches.
 * :func:`train_epoch`: rollout, GAE and all update epochs; :func:`make_train_epoch` jits it into one XLA program.
 
-Only blue agents (slots ``[0, M)``) are trained; inactive slots are masked out of every loss and statistic.
-Array layout: time-major ``[T, B, M, ...]`` (T steps, B games, M blue slots) until the update flattens it to
-samples.
+PPO knows nothing of soccer: it sees an environment, a network and a :class:`~marladona.train.task.Task` (the
+curriculum, the opponents and what is counted of the games), whose state is ``TrainState.task``. The
+environment provides ``num_agents``, ``reset(keys, env_params, **reset_kwargs) -> (state, obs)`` and
+``step(keys, state, actions, env_params) -> (state, obs, reward, terminated, truncated, info)`` with
+``info["final_obs"]`` (the observation before an automatic reset); ``state.active [B, A]`` marks the slots
+that play, ``obs.actor`` / ``obs.critic`` are the network's inputs.
+
+Only the trainee's agents (slots ``[0, M)``, ``M = num_agents // 2``; blue in soccer) are trained; inactive
+slots are masked out of every loss and statistic. Array layout: time-major ``[T, B, M, ...]`` (T steps, B games,
+M trainee slots) until the update flattens it to samples.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import functools
-from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -31,9 +35,8 @@ from flax import struct
 
 from marladona.policy.distribution import Beta
 from marladona.policy.gee import ActorCritic
-from marladona.train import curriculum
-from marladona.train.adversary import StaticShare
-from marladona.train.config import PPOConfig, StageConfig
+from marladona.policy.interface import join_teams
+from marladona.train.config import PPOConfig
 
 Params = Any
 
@@ -49,13 +52,13 @@ class Transitions:
     critic_obs: Any
     """Critic ``AgentObs`` of the blue slots."""
     action: jax.Array
-    """Sampled action in [-1, 1], ``[..., 5]``."""
+    """Sampled action in [-1, 1], ``[..., K]``."""
     log_prob: jax.Array
     """Joint log-probability of ``action`` under the rollout policy."""
     alpha: jax.Array
-    """Rollout policy's Beta alpha, ``[..., 5]`` (for the KL)."""
+    """Rollout policy's Beta alpha, ``[..., K]`` (for the KL)."""
     beta: jax.Array
-    """Rollout policy's Beta beta, ``[..., 5]``."""
+    """Rollout policy's Beta beta, ``[..., K]``."""
     value: jax.Array
     """V(observation) under the rollout critic."""
     next_value: jax.Array
@@ -98,15 +101,16 @@ class TrainState:
     learning_rate: jax.Array
     """Current learning rate, float32 scalar."""
     env_state: Any
-    """``GameState`` of the B running games."""
+    """The environment state of the B running games."""
     obs: Any
     """Their current ``Observation``."""
     key: jax.Array
     """Run key (raw uint32 ``[2]``); every iteration splits its keys from it."""
     iteration: jax.Array
     """Completed iterations, int32 scalar."""
-    stage: curriculum.StageState
-    """The staged curriculum's trigger state (current stage and its win-rate window)."""
+    task: Any
+    """The task's state (:class:`~marladona.train.task.Task`; for soccer the curriculum stage, the self-play
+    buffer and the dense-reward switch)."""
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -132,54 +136,31 @@ def masked_mean(x: jax.Array, weight: jax.Array, axis_name: str | None = None) -
 
 # ---------------------------------------------------------------------------------------------------------
 # Rollout
-def _game_outcomes(info: dict, done: jax.Array, mask: jax.Array, reward: jax.Array) -> dict[str, jax.Array]:
-    """This step's contribution to the iteration's statistics (sums over games / active agent-steps)."""
-    episode = info["episode"]
-    score = episode.score.astype(jnp.float32)  # [B, 2] of the pre-reset game
-    done_f = done.astype(jnp.float32)
-    maskf = mask.astype(jnp.float32)
-    stats = {
-        "games": jnp.sum(done_f),
-        "wins": jnp.sum(done_f * (score[:, 0] > score[:, 1])),
-        "draws": jnp.sum(done_f * (score[:, 0] == score[:, 1])),
-        "losses": jnp.sum(done_f * (score[:, 0] < score[:, 1])),
-        "goals_for": jnp.sum(done_f * score[:, 0]),
-        "goals_against": jnp.sum(done_f * score[:, 1]),
-        "game_steps": jnp.sum(done_f * episode.length.astype(jnp.float32)),
-        "agent_steps": jnp.sum(maskf),
-        "reward": jnp.sum(reward * maskf),
-    }
-    num_blue = mask.shape[1]
-    for name, term in info["reward_terms"].items():
-        stats[f"reward/{name}"] = jnp.sum(term[:, :num_blue] * maskf)
-    return stats
+def rollout(key_rollout: jax.Array, params: Params, task_state: Any, env_state: Any, obs: Any, env_params: Any, *,
+            env: Any, network: ActorCritic, task: Any, num_steps: int
+            ) -> tuple[Any, Any, Any, Transitions, dict[str, jax.Array]]:
+    """Play ``num_steps`` control steps in every game: the trainee samples from the actor, the opponents act as
+    ``task`` says (``task.act_opponents``).
 
-
-def rollout(key_rollout: jax.Array, params: Params, env_state: Any, obs: Any, env_params: Any, *,
-            env: Any, network: ActorCritic, adversary: Callable, num_steps: int
-            ) -> tuple[Any, Any, Transitions, dict[str, jax.Array]]:
-    """Play ``num_steps`` control steps in every game: blue samples from the actor, red from ``adversary``.
-
-    Returns the final ``(env_state, obs)``, blue's :class:`Transitions` ``[T, B, M, ...]`` and the summed game
-    statistics of the games that finished during the rollout (``games``, ``wins``, ``draws``, ``losses``,
-    ``goals_for``, ``goals_against``, ``game_steps``) and of the active blue agent-steps (``agent_steps``,
-    ``reward``, ``reward/<term>``).
+    Returns the final ``(task_state, env_state, obs)``, the trainee's :class:`Transitions` ``[T, B, M, ...]`` and
+    the rollout's summed statistics: the task's (``task.observe_step``) and those of the active trainee
+    agent-steps (``agent_steps``, ``reward``).
     """
     num_blue = env.num_agents // 2
     num_games = env_state.active.shape[0]
 
     def step(carry, key_step):
-        env_state, obs = carry
+        task_state, env_state, obs = carry
         key_action, key_adversary, key_env = jax.random.split(key_step, 3)
+        key_task = jax.random.fold_in(key_step, 1)
         actor_obs = blue_slots(obs.actor, num_blue)
         critic_obs = blue_slots(obs.critic, num_blue)
         dist = network.distribution(params, actor_obs)
         action = dist.sample(key_action)
-        red_action = adversary(key_adversary, obs.actor, env_params)[:, num_blue:]
+        red_action = task.act_opponents(task_state, key_adversary, obs.actor, env_params)
         mask = env_state.active[:, :num_blue]
         env_state, next_obs, reward, terminated, truncated, info = env.step(
-            jax.random.split(key_env, num_games), env_state, jnp.concatenate([action, red_action], axis=1),
-            env_params)
+            jax.random.split(key_env, num_games), env_state, join_teams(action, red_action), env_params)
         # Both critic evaluations in one call: V(obs_t) and V(final_obs_t).
         final_obs = blue_slots(info["final_obs"], num_blue)
         both = jax.tree.map(lambda a, b: jnp.concatenate([a, b], axis=0), critic_obs, final_obs)
@@ -189,12 +170,14 @@ def rollout(key_rollout: jax.Array, params: Params, env_state: Any, obs: Any, en
             actor_obs=actor_obs, critic_obs=critic_obs, action=action, log_prob=dist.log_prob_sum(action),
             alpha=dist.alpha, beta=dist.beta, value=value, next_value=next_value, reward=reward,
             terminated=terminated, truncated=truncated, mask=mask)
-        stats = _game_outcomes(info, terminated | truncated, mask, reward)
-        return (env_state, next_obs), (transition, stats)
+        task_state, stats = task.observe_step(task_state, key_task, info, terminated | truncated, mask)
+        maskf = mask.astype(jnp.float32)
+        stats = dict(stats, agent_steps=jnp.sum(maskf), reward=jnp.sum(reward * maskf))
+        return (task_state, env_state, next_obs), (transition, stats)
 
-    (env_state, obs), (transitions, stats) = jax.lax.scan(
-        step, (env_state, obs), jax.random.split(key_rollout, num_steps))
-    return env_state, obs, transitions, jax.tree.map(lambda x: jnp.sum(x, axis=0), stats)
+    (task_state, env_state, obs), (transitions, stats) = jax.lax.scan(
+        step, (task_state, env_state, obs), jax.random.split(key_rollout, num_steps))
+    return task_state, env_state, obs, transitions, jax.tree.map(lambda x: jnp.sum(x, axis=0), stats)
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -430,93 +413,82 @@ def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | Non
 # ---------------------------------------------------------------------------------------------------------
 # The training epoch
 def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: ActorCritic, config: PPOConfig,
-                     num_envs: int, stages: StageConfig | None = None, *, field_level: int | None = None,
-                     ball_level: int | None = None) -> TrainState:
-    """Fresh parameters, optimizer state and ``num_envs`` games (stage 0 of ``stages``), all drawn from
-    ``key_run``; ``field_level`` / ``ball_level`` (None: drawn per game) start every game at that level (clipped
-    into the params' range)."""
-    stages = StageConfig.off() if stages is None else stages
+                     num_envs: int, task: Any, reset_kwargs: dict[str, Any] | None = None) -> TrainState:
+    """Fresh parameters, optimizer state, task state and ``num_envs`` games (``env.reset(keys, env_params,
+    **reset_kwargs)``), all drawn from ``key_run``."""
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
-
-    def level(value, lo, hi):
-        return None if value is None else jnp.full((num_envs,), jnp.clip(value, lo, hi), jnp.int32)
-
-    env_state, obs = env.reset(
-        jax.random.split(key_reset, num_envs), env_params,
-        field_level=level(field_level, env_params.field_level_min, env_params.field_level_max),
-        ball_level=level(ball_level, env_params.ball_level_min, env_params.ball_level_max))
+    env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params, **(reset_kwargs or {}))
     params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
     return TrainState(params=params, opt_state=make_optimizer(config).init(params),
                       learning_rate=jnp.asarray(config.learning_rate, jnp.float32), env_state=env_state, obs=obs,
-                      key=key_next, iteration=jnp.asarray(0, jnp.int32),
-                      stage=curriculum.init_stage_state(stages))
+                      key=key_next, iteration=jnp.asarray(0, jnp.int32), task=task.init_state(params, num_envs))
 
 
-def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorCritic, adversary: Callable,
-                config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None,
-                stages: StageConfig | None = None) -> tuple[TrainState, dict[str, jax.Array]]:
-    """One training iteration: rollout, GAE, ``num_epochs`` update epochs. Returns the new state and metrics
-    (game sums of :func:`rollout` plus ``loss/*`` means over all minibatch steps and ``train/learning_rate``).
+def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorCritic, task: Any,
+                config: PPOConfig, minibatch_sizes: tuple[int | None, ...] = (None,),
+                axis_name: str | None = None) -> tuple[TrainState, dict[str, jax.Array]]:
+    """One training iteration: rollout, GAE, ``num_epochs`` update epochs, then the task's update. Returns the
+    new state and metrics (the rollout's sums, ``loss/*`` means over all minibatch steps, ``train/*`` and the
+    task's metrics).
 
     With ``axis_name`` it runs inside ``shard_map`` (:func:`make_train_epoch` with ``devices > 1``): every
     device plays its share of the games with its own rollout and shuffle keys (the run key folded with the
-    device index), and the update sums gradients over the devices, so the parameters stay identical on all.
+    device index), and the update sums gradients over the devices, so the parameters stay identical on all;
+    the task sees the rollout sums of all devices, so its state stays identical too.
 
-    ``stages`` (:mod:`marladona.train.curriculum`): the games play ``env_params`` with the current stage's team
-    sizes and dense-reward multiplier, and the iteration's game outcomes may move the run to the next stage.
-    The ``curriculum/`` metrics are those of the stage the iteration played."""
-    stages = StageConfig.off() if stages is None else stages
-    env_params = curriculum.stage_params(env_params, state.stage.stage, stages)
-    if stages.static_share and isinstance(adversary, StaticShare):
-        adversary = dataclasses.replace(
-            adversary, share=curriculum.stage_static_share(adversary.share, state.stage.stage, stages))
+    The games play ``task.env_params(state.task, env_params)``. ``minibatch_sizes``: the static rows per
+    minibatch step (:func:`update_epoch`) for each value of ``task.minibatch_choice`` (e.g. one per curriculum
+    stage, sized from its team sizes, so that every stage takes ``num_minibatches`` steps per epoch); one
+    compiled branch per distinct size, the iteration runs the chosen one."""
+    env_params = task.env_params(state.task, env_params)
     optimizer = make_optimizer(config)
     key, key_rollout, key_update = jax.random.split(state.key, 3)
     if axis_name is not None:
         device = jax.lax.axis_index(axis_name)
         key_rollout, key_update = jax.random.fold_in(key_rollout, device), jax.random.fold_in(key_update, device)
-    env_state, obs, transitions, stats = rollout(
-        key_rollout, state.params, state.env_state, state.obs, env_params, env=env, network=network,
-        adversary=adversary, num_steps=config.num_steps)
+    task_state, env_state, obs, transitions, stats = rollout(
+        key_rollout, state.params, state.task, state.env_state, state.obs, env_params, env=env, network=network,
+        task=task, num_steps=config.num_steps)
     batch = make_batch(transitions, config, axis_name)
 
-    def epoch(carry, key_shuffle):
-        params, opt_state, learning_rate = carry
-        params, opt_state, learning_rate, aux = update_epoch(
-            key_shuffle, params, opt_state, learning_rate, batch, network=network, optimizer=optimizer,
-            config=config, minibatch_size=minibatch_size, axis_name=axis_name)
-        return (params, opt_state, learning_rate), aux
+    def epochs(minibatch_size, params, opt_state, learning_rate):
+        def epoch(carry, key_shuffle):
+            params, opt_state, learning_rate = carry
+            params, opt_state, learning_rate, aux = update_epoch(
+                key_shuffle, params, opt_state, learning_rate, batch, network=network, optimizer=optimizer,
+                config=config, minibatch_size=minibatch_size, axis_name=axis_name)
+            return (params, opt_state, learning_rate), aux
 
-    (params, opt_state, learning_rate), aux = jax.lax.scan(
-        epoch, (state.params, state.opt_state, state.learning_rate),
-        jax.random.split(key_update, config.num_epochs))
+        return jax.lax.scan(epoch, (params, opt_state, learning_rate),
+                            jax.random.split(key_update, config.num_epochs))
+
+    sizes = tuple(dict.fromkeys(minibatch_sizes))
+    carry = (state.params, state.opt_state, state.learning_rate)
+    if len(sizes) == 1:
+        (params, opt_state, learning_rate), aux = epochs(sizes[0], *carry)
+    else:
+        branch = jnp.asarray([sizes.index(size) for size in minibatch_sizes], jnp.int32)[
+            jnp.clip(task.minibatch_choice(state.task), 0, len(minibatch_sizes) - 1)]
+        (params, opt_state, learning_rate), aux = jax.lax.switch(
+            branch, [functools.partial(epochs, size) for size in sizes], *carry)
     metrics = psum(dict(stats), axis_name)
     metrics["train/minibatches"] = jnp.sum(aux.pop("minibatches"))
     metrics["train/update_samples"] = jnp.mean(aux.pop("samples"))
     metrics.update({f"loss/{k}": jnp.mean(v) for k, v in aux.items()})
     metrics["train/learning_rate"] = learning_rate
     metrics["train/value_mean"] = masked_mean(transitions.value, transitions.mask.astype(jnp.float32), axis_name)
-    # Where the games stand in the curricula (means over the games at the end of the rollout; every device
-    # holds as many games).
-    game_mean = lambda x: jnp.mean(x) if axis_name is None else jax.lax.pmean(jnp.mean(x), axis_name)  # noqa: E731
-    metrics["curriculum/field_level"] = game_mean(env_state.field_level.astype(jnp.float32))
-    metrics["curriculum/ball_level"] = game_mean(env_state.ball_level.astype(jnp.float32))
-    metrics["curriculum/top_share"] = game_mean(((env_state.field_level == env_params.field_level_max)
-                                                 & (env_state.ball_level == env_params.ball_level_max))
-                                                .astype(jnp.float32))
-    metrics["curriculum/stage"] = state.stage.stage.astype(jnp.float32)
-    share = adversary.share if isinstance(adversary, StaticShare) else 0.0
-    metrics["curriculum/static_share"] = jnp.asarray(share, jnp.float32)
-    stage = curriculum.advance(state.stage, metrics["wins"], metrics["games"], stages)
-    metrics["curriculum/stage_win_rate"] = curriculum.window_win_rate(stage)
+    task_state, task_metrics = task.update(task_state, metrics, params, env_state, env_params)
+    if axis_name is not None:
+        task_metrics = jax.lax.pmean(task_metrics, axis_name)
+    metrics.update(task_metrics)
     new_state = TrainState(params=params, opt_state=opt_state, learning_rate=learning_rate, env_state=env_state,
-                           obs=obs, key=key, iteration=state.iteration + 1, stage=stage)
+                           obs=obs, key=key, iteration=state.iteration + 1, task=task_state)
     return new_state, metrics
 
 
 @functools.lru_cache(maxsize=16)
-def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config: PPOConfig,
-                     minibatch_size: int | None = None, devices: int = 1, stages: StageConfig | None = None):
+def make_train_epoch(env: Any, network: ActorCritic, task: Any, config: PPOConfig,
+                     minibatch_sizes: tuple[int | None, ...] = (None,), devices: int = 1):
     """``jit(train_epoch)`` for fixed static parts: ``(state, env_params) -> (state, metrics)`` (cached, so
     equal static parts share one compiled program).
 
@@ -524,12 +496,12 @@ def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config
     (``state.env_state``, ``state.obs``) are split evenly across them, parameters, optimizer state and keys
     are replicated, and every minibatch step sums the devices' gradients. On a CPU split into one XLA device
     per core (:func:`marladona.parallel.use_host_devices`) this runs the rollout's network and environment,
-    and the update's element-wise work, on every core. ``minibatch_size`` is the whole minibatch; each device
-    computes its share. The result is the same kind of step as on one device, not the same numbers: the games
-    of each device draw from their own keys."""
+    and the update's element-wise work, on every core. Each of ``minibatch_sizes`` is a whole minibatch; each
+    device computes its share. The result is the same kind of step as on one device, not the same numbers: the
+    games of each device draw from their own keys."""
     if devices == 1:
-        return jax.jit(functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
-                                         minibatch_size=minibatch_size, stages=stages))
+        return jax.jit(functools.partial(train_epoch, env=env, network=network, task=task, config=config,
+                                         minibatch_sizes=minibatch_sizes))
     from jax.sharding import NamedSharding, PartitionSpec
 
     from marladona.parallel import BATCH_AXIS, device_mesh
@@ -538,12 +510,14 @@ def make_train_epoch(env: Any, network: ActorCritic, adversary: Callable, config
     if devices > len(local):
         raise ValueError(f"make_train_epoch: devices={devices} but this process has {len(local)} local device(s); "
                          "on a CPU call marladona.parallel.use_host_devices() before JAX's first computation")
-    per_device = None if minibatch_size is None else -(-minibatch_size // devices)
-    fn = functools.partial(train_epoch, env=env, network=network, adversary=adversary, config=config,
-                           minibatch_size=per_device, axis_name=BATCH_AXIS, stages=stages)
+    per_device = tuple(None if size is None else -(-size // devices) for size in minibatch_sizes)
+    fn = functools.partial(train_epoch, env=env, network=network, task=task, config=config,
+                           minibatch_sizes=per_device, axis_name=BATCH_AXIS)
     whole, split = PartitionSpec(), PartitionSpec(BATCH_AXIS)
+    # A task whose state holds per-game arrays says how to lay them out (``shard_spec``); else it is replicated.
+    task_spec = task.shard_spec(split, whole) if hasattr(task, "shard_spec") else whole
     state_spec = TrainState(params=whole, opt_state=whole, learning_rate=whole, env_state=split, obs=split,
-                            key=whole, iteration=whole, stage=whole)
+                            key=whole, iteration=whole, task=task_spec)
     mesh = device_mesh(local[:devices])
     sharded = jax.shard_map(fn, mesh=mesh, in_specs=(state_spec, whole), out_specs=(state_spec, whole),
                             check_vma=False)

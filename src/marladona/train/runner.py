@@ -27,13 +27,16 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
+import numpy as np
 
 from marladona.env.soccer import SoccerEnv
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train import ppo
-from marladona.train.adversary import StaticShare, get_adversary
+from marladona.train.adversary import get_adversary
 from marladona.train.config import TrainConfig, config_from_saved, config_to_dict
+from marladona.train.task import SoccerTask
 
 RESUME_MUTABLE = ("iterations", "checkpoint_every", "keep_checkpoints", "progress", "resume", "run_dir")
 """TrainConfig fields that may differ between a run and its resumption (they do not change the computation)."""
@@ -120,19 +123,24 @@ class Trainer:
         self.env = SoccerEnv(config.env)
         self.env_params = config.env_params
         self.network = ActorCritic(config.network)
-        self.adversary = get_adversary(config.adversary)
-        if config.static_share > 0 or any(share > 0 for share in config.stages.static_share):
-            self.adversary = StaticShare(self.adversary, config.static_share)
+        self.task = SoccerTask(get_adversary(config.adversary), config.stages, config.static_share, config.selfplay,
+                               self.network)
         self.devices = resolve_devices(config).devices
-        self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.adversary, config.ppo,
-                                                config.minibatch_size, self.devices, config.stages)
+        self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.task, config.ppo,
+                                                config.minibatch_sizes, self.devices)
 
     def init_state(self) -> ppo.TrainState:
         """The run's initial state, drawn from ``config.seed``."""
-        return ppo.init_train_state(jax.random.PRNGKey(self.config.seed), self.env, self.env_params,
-                                    self.network, self.config.ppo, self.config.num_envs, self.config.stages,
-                                    field_level=self.config.initial_field_level,
-                                    ball_level=self.config.initial_ball_level)
+        config, params = self.config, self.env_params
+
+        def level(value, lo, hi):
+            return None if value is None else jnp.full((config.num_envs,), jnp.clip(value, lo, hi), jnp.int32)
+
+        reset_kwargs = {
+            "field_level": level(config.initial_field_level, params.field_level_min, params.field_level_max),
+            "ball_level": level(config.initial_ball_level, params.ball_level_min, params.ball_level_max)}
+        return ppo.init_train_state(jax.random.PRNGKey(config.seed), self.env, params, self.network, config.ppo,
+                                    config.num_envs, self.task, reset_kwargs)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""
@@ -141,7 +149,7 @@ class Trainer:
 
 def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str, float]:
     """Namespaced per-iteration scalars from the epoch's sums."""
-    m = {k: float(v) for k, v in raw.items()}
+    m = {k: float(v) for k, v in raw.items() if np.ndim(v) == 0}  # per-adversary vectors stay in the state
     games, steps = m.pop("games"), m.pop("agent_steps")
     out: dict[str, float] = {}
     out["game/games"] = games
@@ -196,9 +204,30 @@ class _Progress:
             print(f"iteration {iteration}/{self.total}  {rate}  {games}  lr {s['train/learning_rate']:.2e}  "
                   f"reward {s['reward/total']:+.4f}", flush=True)
 
+    def note(self, text: str) -> None:
+        """A log line (above the bar when one is shown)."""
+        if self.enabled:
+            self.bar.console.print(text)
+        else:
+            print(text, flush=True)
+
     def close(self) -> None:
         if self.enabled:
             self.bar.stop()
+
+
+def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str, float] | None) -> list[str]:
+    """Log lines for the triggers that fired in this iteration (``previous``: the last iteration's scalars)."""
+    events = []
+    if scalars.get("selfplay/added", 0.0) >= 1.0:
+        events.append(f"iteration {iteration}: the current policy joins the self-play buffer "
+                      f"({scalars['selfplay/buffer_size']:.0f} entries; average win rate "
+                      f"{scalars['selfplay/win_rate']:.2f})")
+    if scalars.get("selfplay/dense_removed_now", 0.0) >= 1.0:
+        events.append(f"iteration {iteration}: dense rewards removed for the rest of the run")
+    if previous is not None and scalars["curriculum/stage"] != previous["curriculum/stage"]:
+        events.append(f"iteration {iteration}: curriculum stage {scalars['curriculum/stage']:.0f} begins")
+    return events
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -242,6 +271,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
     control_dt = trainer.env.control_dt(trainer.env_params)
     progress = _Progress(config.progress, start, config.iterations, config.adversary)
+    previous = None
     try:
         with open(run_dir / "metrics.jsonl", "a") as log:
             for iteration in range(start + 1, config.iterations + 1):
@@ -256,6 +286,9 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
                     if math.isfinite(value):
                         writer.add_scalar(key, value, iteration)
                 progress.update(iteration, scalars)
+                for line in trigger_events(iteration, scalars, previous):
+                    progress.note(line)
+                previous = scalars
                 if iteration % config.checkpoint_every == 0 or iteration == config.iterations:
                     save_run_checkpoint(run_dir, config, state, iteration)
                 for hook in hooks:
