@@ -93,7 +93,7 @@ def test_run_directory_contents(runs):
     assert names == ["iter_00000002", "iter_00000004"]
     assert not [p for p in (run / "checkpoints").iterdir() if p.name.startswith(".")]  # no temp leftovers
     metrics = read_metrics(run)
-    prefixes = ("train/", "loss/", "perf/", "reward/", "game/", "curriculum/")
+    prefixes = ("train/", "loss/", "perf/", "reward/", "game/", "curriculum/", "selfplay/")
     assert all(k.startswith(prefixes) for m in metrics for k in m)
     levels = TINY.env_params
     for m in metrics:

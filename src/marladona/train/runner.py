@@ -5,7 +5,7 @@ A run directory holds::
     config.json      the resolved TrainConfig
     git.json         commit of the code that ran (and git.diff when the tree had changes)
     metrics.jsonl    one JSON object per iteration, namespaced keys (train/, loss/, perf/, reward/<term>, game/,
-                     curriculum/)
+                     curriculum/, selfplay/)
     tb/              TensorBoard event files (the same scalars)
     checkpoints/iter_<N>/   see marladona.train.checkpoint
 
