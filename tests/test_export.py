@@ -107,7 +107,8 @@ def test_metadata_and_dynamic_axes(exported, ckpt):
     stops = [(f["start"], f["stop"]) for f in layout["local"]["fields"]]
     assert stops[0][0] == 0 and stops[-1][1] == layout["local"]["width"] == 18
     assert all(a[1] == b[0] for a, b in zip(stops, stops[1:], strict=False))
-    assert layout["mates"]["width"] == 4 * ckpt.config.env.history == len(layout["mates"]["entries"])
+    mates = layout["mates"]
+    assert mates["width"] == 4 * ckpt.config.env.history == sum(e["width"] for e in mates["entries"])
     assert layout["normalisation"]["count_cap"] == ckpt.config.env_params.count_cap
     dims = {i.name: [d.dim_param or d.dim_value for d in i.type.tensor_type.shape.dim] for i in model.graph.input}
     assert dims["mates"] == ["batch", "num_mates", 8] and dims["opps_mask"] == ["batch", "num_opps"]

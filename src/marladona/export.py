@@ -40,37 +40,26 @@ IR_VERSION = 8
 INPUT_NAMES = ("local", "mates", "mates_mask", "opps", "opps_mask")
 """Graph inputs, in the order of :class:`marladona.env.state.AgentObs`'s fields."""
 
-_LOCAL_ENTRIES = {
-    "pose": ["x / hl", "y / hw", "sin yaw", "cos yaw"],
-    "vel": ["vx (m/s)", "vy (m/s)", "yaw rate (rad/s)"],
-    "ball_pos": ["ball x / hl", "ball y / hw"],
-    "ball_vel": ["ball vx (m/s)", "ball vy (m/s)"],
-    "field_info": ["ghw / hw", "-ghw / hw", "hl / ref_half_length", "hw / ref_half_width", "1"],
-    "counts": ["active teammates, self included, capped at count_cap", "active opponents, capped at count_cap"],
-}
-
-
 def observation_layout(env_config: Any, env_params: Any) -> dict[str, Any]:
     """The actor observation layout that an exported file expects, as a JSON-ready description: the fields of
     ``local`` with their entries and slices, the neighbour features per history step, frames, normalisation
-    constants and masks. Built from the environment's own field table (``LOCAL_OBS_FIELDS``)."""
-    from marladona.env.state import LOCAL_OBS_DIM, LOCAL_OBS_FIELDS
+    constants and masks. Built from the observation layout table (:mod:`marladona.env.layout`)."""
+    from marladona.env.layout import LOCAL_LAYOUT, LOCAL_SIZE, NEIGHBOUR_LAYOUT, layout_slices
 
-    local = [{"name": name, "start": s.start, "stop": s.stop, "entries": _LOCAL_ENTRIES[name]}
-             for name, s in LOCAL_OBS_FIELDS.items()]
-    if sum(f["stop"] - f["start"] for f in local) != LOCAL_OBS_DIM or any(
-            len(f["entries"]) != f["stop"] - f["start"] for f in local):
-        raise RuntimeError("observation_layout is out of date with LOCAL_OBS_FIELDS")
+    slices = layout_slices(LOCAL_LAYOUT)
+    local = [{"name": e.name, "start": slices[e.name].start, "stop": slices[e.name].stop, "meaning": e.meaning,
+              "units": e.units} for e in LOCAL_LAYOUT]
     h = env_config.history
-    neighbour = {"width": 4 * h, "history": h,
-                 "entries": [f"h={k}: {e}" for k in range(h) for e in ("x / hl", "y / hw", "sin yaw", "cos yaw")],
+    neighbour = {"width": sum(e.width for e in NEIGHBOUR_LAYOUT) * h, "history": h,
+                 "entries": [{"h": k, "name": e.name, "width": e.width, "meaning": e.meaning, "units": e.units}
+                             for k in range(h) for e in NEIGHBOUR_LAYOUT],
                  "order": "closest first (distance to the observer); h=0 is now, h=k is k control steps ago",
                  "absent": "all zeros, mask False"}
     return {
         "frame": "team frame of the observing agent: own goal at -x, opponent goal at +x; red observes the point "
                  "reflection of the world (positions, sin / cos yaw and linear velocities change sign, yaw rates "
                  "do not); velocities in the world axes of that frame",
-        "local": {"width": LOCAL_OBS_DIM, "fields": local},
+        "local": {"width": LOCAL_SIZE, "fields": local},
         "mates": dict(neighbour, who="closest active teammates, self excluded"),
         "opps": dict(neighbour, who="closest active opponents"),
         "mask": "bool, True = neighbour present",
@@ -195,7 +184,7 @@ def _to_numpy(tree: Any) -> Any:
 def model_metadata(config: Any, *, beta_params: bool = False, iteration: int | None = None) -> dict[str, str]:
     """``metadata_props`` of an exported actor: the observation layout, the input / output contract and the
     network and environment settings it was trained with (values are JSON strings)."""
-    from marladona.env.state import LOCAL_OBS_DIM
+    from marladona.env.layout import LOCAL_SIZE
     from marladona.train.config import config_to_dict
 
     saved = config_to_dict(config)
@@ -207,7 +196,7 @@ def model_metadata(config: Any, *, beta_params: bool = False, iteration: int | N
     meta = {
         "marladona.observation_layout": json.dumps(observation_layout(config.env, config.env_params)),
         "marladona.inputs": json.dumps({
-            "local": f"[batch, {LOCAL_OBS_DIM}] float32", "mates": f"[batch, num_mates, {feat}] float32",
+            "local": f"[batch, {LOCAL_SIZE}] float32", "mates": f"[batch, num_mates, {feat}] float32",
             "mates_mask": "[batch, num_mates] bool", "opps": f"[batch, num_opps, {feat}] float32",
             "opps_mask": "[batch, num_opps] bool", "batch": "one row per agent, each in its own team frame"}),
         "marladona.outputs": json.dumps(outputs),

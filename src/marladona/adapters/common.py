@@ -17,9 +17,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from marladona.config import EnvConfig, check_int
+from marladona.env.layout import ACTION_SIZE, LOCAL_SIZE
 from marladona.env.params import EnvParams
-from marladona.env.soccer import ACTION_DIM, SoccerEnv
-from marladona.env.state import LOCAL_OBS_DIM, AgentObs
+from marladona.env.soccer import SoccerEnv
+from marladona.env.state import AgentObs
+from marladona.policy.interface import join_teams
 from marladona.train.adversary import ADVERSARIES, get_adversary
 
 
@@ -62,14 +64,14 @@ class AdapterConfig:
 def observation_size(config: EnvConfig) -> int:
     """Length of the flat observation vector of one agent."""
     n, f = config.num_neighbours, 4 * config.history
-    return LOCAL_OBS_DIM + 2 * (n * f + n)
+    return LOCAL_SIZE + 2 * (n * f + n)
 
 
 def observation_bounds(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     """``(low, high)`` of the flat observation: the masks in [0, 1], everything else unbounded."""
     n, f = config.num_neighbours, 4 * config.history
     low = np.full(observation_size(config), -np.inf, np.float32)
-    for start in (LOCAL_OBS_DIM + n * f, LOCAL_OBS_DIM + 2 * n * f + n):
+    for start in (LOCAL_SIZE + n * f, LOCAL_SIZE + 2 * n * f + n):
         low[start:start + n] = 0.0
     high = np.where(low == 0.0, 1.0, np.inf).astype(np.float32)
     return low, high
@@ -90,7 +92,7 @@ def split_observation(flat: Any, config: EnvConfig) -> AgentObs:
         raise ValueError(f"flat observation has {flat.shape[-1]} entries; this configuration needs "
                          f"{observation_size(config)}")
     lead = flat.shape[:-1]
-    cuts = np.cumsum([LOCAL_OBS_DIM, n * f, n, n * f])
+    cuts = np.cumsum([LOCAL_SIZE, n * f, n, n * f])
     local, mates, mates_mask, opps, opps_mask = jnp.split(flat, cuts, axis=-1)
     return AgentObs(local=local, mates=mates.reshape(lead + (n, f)), mates_mask=mates_mask > 0.5,
                     opps=opps.reshape(lead + (n, f)), opps_mask=opps_mask > 0.5)
@@ -114,8 +116,7 @@ def step_games(key: jax.Array, state: Any, actor_obs: AgentObs, actions: jax.Arr
     k_adversary, k_env = jax.random.split(key)
     actions = jnp.clip(jnp.asarray(actions, jnp.float32), -1.0, 1.0)
     if opponent is not None:
-        red = get_adversary(opponent)(k_adversary, actor_obs, params)[:, env.max_team_size:]
-        actions = jnp.concatenate([actions, red], axis=1)
+        actions = join_teams(actions, get_adversary(opponent)(k_adversary, actor_obs, params))
     state_next, obs, reward, terminated, truncated, info = env.step(
         jax.random.split(k_env, batch), state, actions, params)
     out = {"obs": flat_observation(obs.actor), "reward": reward, "terminated": terminated, "truncated": truncated,
@@ -129,7 +130,7 @@ def check_actions(actions: Any, shape: tuple[int, ...], name: str) -> np.ndarray
     arr = np.asarray(actions, np.float32)
     if arr.shape != shape:
         raise ValueError(f"{name} has shape {arr.shape}; expected {shape} (actions (v_x, v_y, v_theta, k_x, k_y) "
-                         f"in [-1, 1], {ACTION_DIM} per agent)")
+                         f"in [-1, 1], {ACTION_SIZE} per agent)")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains non-finite values; actions must be finite, in [-1, 1]")
     return arr

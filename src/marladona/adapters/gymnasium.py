@@ -37,8 +37,8 @@ from marladona.adapters.common import (  # noqa: E402
     step_games,
 )
 from marladona.config import check_int  # noqa: E402
+from marladona.env.layout import ACTION_SIZE  # noqa: E402
 from marladona.env.params import EnvParams  # noqa: E402
-from marladona.env.soccer import ACTION_DIM  # noqa: E402
 
 
 class _BlueTeam:
@@ -54,7 +54,7 @@ class _BlueTeam:
         low, high = observation_bounds(self.soccer.config)
         n = config.team_size
         self._team_obs_space = spaces.Box(np.tile(low, (n, 1)), np.tile(high, (n, 1)), dtype=np.float32)
-        self._team_act_space = spaces.Box(-1.0, 1.0, (n, ACTION_DIM), np.float32)
+        self._team_act_space = spaces.Box(-1.0, 1.0, (n, ACTION_SIZE), np.float32)
         self._key = jax.random.key(seed)
         self._game: tuple[Any, Any] | None = None
 

@@ -34,8 +34,8 @@ from marladona.adapters.common import (  # noqa: E402
     reset_games,
     step_games,
 )
+from marladona.env.layout import ACTION_SIZE  # noqa: E402
 from marladona.env.params import EnvParams  # noqa: E402
-from marladona.env.soccer import ACTION_DIM  # noqa: E402
 
 
 class SoccerParallelEnv(ParallelEnv):
@@ -58,7 +58,7 @@ class SoccerParallelEnv(ParallelEnv):
         self._slot = {agent: i for i, agent in enumerate(self.possible_agents)}  # blue [0, M), red [M, 2M)
         low, high = observation_bounds(self.env.config)
         self._obs_space = {a: spaces.Box(low, high, dtype=np.float32) for a in self.possible_agents}
-        self._act_space = {a: spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32) for a in self.possible_agents}
+        self._act_space = {a: spaces.Box(-1.0, 1.0, (ACTION_SIZE,), np.float32) for a in self.possible_agents}
         self._key = jax.random.key(seed)
         self._game = None
         self.agents: list[str] = []
@@ -90,9 +90,9 @@ class SoccerParallelEnv(ParallelEnv):
         unknown = set(actions) - set(self.agents)
         if unknown:
             raise ValueError(f"actions given for agents not in the game: {sorted(unknown)}; agents: {self.agents}")
-        joint = np.zeros((1, len(self.possible_agents), ACTION_DIM), np.float32)
+        joint = np.zeros((1, len(self.possible_agents), ACTION_SIZE), np.float32)
         for agent, act in actions.items():
-            joint[0, self._slot[agent]] = check_actions(act, (ACTION_DIM,), f"actions[{agent!r}]")
+            joint[0, self._slot[agent]] = check_actions(act, (ACTION_SIZE,), f"actions[{agent!r}]")
         self._key, key = jax.random.split(self._key)
         state, actor, out = step_games(key, *self._game, joint, self.env_params, env=self.env,
                                        opponent=self.config.opponent)

@@ -25,6 +25,7 @@ from marladona.env.soccer import SoccerEnv
 from marladona.evaluate.metrics import GameResults, outcome_counts
 from marladona.evaluate.scenarios import PlayConfig, Scenario, play_env
 from marladona.policy.gee import ActorCritic
+from marladona.policy.interface import join_teams
 from marladona.train.adversary import ADVERSARIES, get_adversary
 from marladona.train.config import TrainConfig
 
@@ -79,10 +80,11 @@ class Recording:
     control_dt: float
 
 
-def _red_actions(key, obs, red_params, env_params, num_blue: int, red_network, adversary):
+def _red_actions(key, obs, red_params, env_params, red_network, adversary):
+    """Red's policy on every slot (``join_teams`` keeps the red rows)."""
     if red_network is not None:
-        return red_network.deterministic_action(red_params, jax.tree.map(lambda x: x[:, num_blue:], obs.actor))
-    return adversary(key, obs.actor, env_params)[:, num_blue:]
+        return red_network.deterministic_action(red_params, obs.actor)
+    return adversary(key, obs.actor, env_params)
 
 
 @functools.partial(jax.jit, static_argnames=("env", "network", "red_network", "adversary", "num_steps", "record"))
@@ -103,9 +105,9 @@ def _play(key_games: jax.Array, params: Any, red_params: Any, env_params: Any, t
         state, obs, finished, stats = carry
         key_adversary, key_env = jax.random.split(key_step)
         blue = network.deterministic_action(params, jax.tree.map(lambda x: x[:, :num_blue], obs.actor))
-        red = _red_actions(key_adversary, obs, red_params, env_params, num_blue, red_network, adversary)
+        red = _red_actions(key_adversary, obs, red_params, env_params, red_network, adversary)
         state, obs, _, terminated, truncated, info = env.step(
-            jax.random.split(key_env, num_games), state, jnp.concatenate([blue, red], axis=1), env_params)
+            jax.random.split(key_env, num_games), state, join_teams(blue, red), env_params)
         first = (terminated | truncated) & ~finished
         stats = jax.tree.map(lambda new, old: jnp.where(first.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
                              info["episode"], stats)

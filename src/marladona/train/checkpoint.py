@@ -5,7 +5,8 @@ A checkpoint is a directory::
     checkpoint.json      {"format": 2, "iteration": N, "config": <TrainConfig as JSON>}
     policy.msgpack       the network parameters {"actor": ..., "critic": ...}
     train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
-                         observations, RNG key, iteration, stage state; what ``--resume`` needs
+                         observations, RNG key, iteration, task state (curriculum stage, self-play buffer,
+                         dense-reward switch); what ``--resume`` needs
 
 It is written into a temporary sibling directory and renamed into place, so a crash never leaves a partial
 checkpoint behind; ``checkpoint.json`` is written last inside it. A run directory keeps its checkpoints in
@@ -151,10 +152,11 @@ class Checkpoint(NamedTuple):
 
         return ActorCritic(self.config.network)
 
-    def policy(self, obs: Any, key: jax.Array | None = None) -> jax.Array:
-        """Deterministic actions (the Beta means) ``[..., 5]`` for every agent of ``obs`` (an ``AgentObs``, each
-        slot in its own team frame); ``key`` is unused."""
-        del key
+    def policy(self, key: jax.Array | None, obs: Any, env_params: Any = None) -> jax.Array:
+        """Deterministic actions (the Beta means) ``[..., ACTION_SIZE]`` for every agent of ``obs`` (an
+        ``AgentObs``, each slot in its own team frame): the common policy signature
+        (:mod:`marladona.policy.interface`); ``key`` and ``env_params`` are unused."""
+        del key, env_params
         return self.network().deterministic_action(self.params, obs)
 
 

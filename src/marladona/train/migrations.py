@@ -12,8 +12,10 @@ Versions:
 
 1. ``config.json`` is the bare config dict. Its first releases lacked some fields: ``devices``, ``stages``
    (and later ``stages.static_share``), ``initial_field_level``, ``initial_ball_level``,
-   ``env_params.ball_coupled_mass``; the training state lacked ``stage``.
-2. ``config.json`` is ``{"format": 2, "config": {...}}``; every field is written.
+   ``env_params.ball_coupled_mass``; none has ``selfplay`` (they ran without self-play). The training state
+   holds the curriculum's stage state as ``stage`` (absent in the first releases).
+2. ``config.json`` is ``{"format": 2, "config": {...}}``; every field is written. The training state holds
+   ``task``: the curriculum's ``stage`` and the ``selfplay`` buffer and switches.
 """
 
 from __future__ import annotations
@@ -22,18 +24,19 @@ from collections.abc import Callable
 from typing import Any
 
 from marladona.env.params import EnvParams
-from marladona.train.config import TrainConfig, config_from_dict
+from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
 FORMAT_VERSION = 2
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
+_NO_SELFPLAY = config_to_dict(SelfPlayConfig.off())
 
 
 def config_v1_to_v2(config: dict[str, Any]) -> dict[str, Any]:
-    """Version 1 to 2: fill the fields that early version-1 files lack with what those runs did: one device,
+    """Version 1 to 2: fill the fields that version-1 files lack with what those runs did: one device,
     no stages, the same static share in every stage, initial levels drawn, the ball's own mass in the contact
-    solver."""
+    solver, no self-play."""
     config = dict(config)
     config.setdefault("devices", 1)
     config.setdefault("stages", _NO_STAGES)
@@ -41,18 +44,29 @@ def config_v1_to_v2(config: dict[str, Any]) -> dict[str, Any]:
         config["stages"] = {"static_share": [], **config["stages"]}
     config.setdefault("initial_field_level", None)
     config.setdefault("initial_ball_level", None)
+    config.setdefault("selfplay", _NO_SELFPLAY)
     if isinstance(config.get("env_params"), dict):
         env_params = config["env_params"] = dict(config["env_params"])
         env_params.setdefault("ball_coupled_mass", env_params.get("ball_mass", EnvParams().ball_mass))
     return config
 
 
+def _fill_missing(saved: Any, fresh: Any) -> Any:
+    """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
+    if not isinstance(saved, dict) or not isinstance(fresh, dict):
+        return saved
+    return {**fresh, **{k: _fill_missing(v, fresh.get(k)) for k, v in saved.items()}}
+
+
 def state_v1_to_v2(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
-    """Version 1 to 2: a training state saved before the staged curriculum has no ``stage`` entry; such runs
-    had no stages, so the initial stage state of ``template`` (stage 0) continues them."""
-    if "stage" not in state and "stage" in template:
-        state = {**state, "stage": template["stage"]}
-    return state
+    """Version 1 to 2: version 1 kept the curriculum's stage state at the top level as ``stage`` (absent before
+    the staged curriculum, whose runs had no stages); version 2 keeps it in the task state, ``task.stage``, next
+    to the self-play buffer. The parts version 1 lacks start as in a fresh run (``template``: stage 0, an empty
+    self-play buffer, dense rewards on)."""
+    state = dict(state)
+    if "task" not in state:
+        state["task"] = {"stage": state.pop("stage")} if "stage" in state else {}
+    return _fill_missing(state, template)
 
 
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2}
