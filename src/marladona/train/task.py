@@ -21,6 +21,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from marladona.evaluate.metrics import GameResults
 from marladona.policy.interface import Policy
 from marladona.train import curriculum, selfplay
 from marladona.train.config import SelfPlayConfig, StageConfig
@@ -207,20 +208,13 @@ class SoccerTask:
 
 
 def game_outcomes(info: dict, done: jax.Array, mask: jax.Array) -> dict[str, jax.Array]:
-    """One step's soccer statistics: outcomes of the games that finished (from ``info["episode"]``, the
-    pre-reset game; sums over games) and the reward terms of the active blue agents (``reward/<term>``)."""
-    episode = info["episode"]
-    score = episode.score.astype(jnp.float32)  # [B, 2] of the pre-reset game
-    done_f = done.astype(jnp.float32)
-    stats = {
-        "games": jnp.sum(done_f),
-        "wins": jnp.sum(done_f * (score[:, 0] > score[:, 1])),
-        "draws": jnp.sum(done_f * (score[:, 0] == score[:, 1])),
-        "losses": jnp.sum(done_f * (score[:, 0] < score[:, 1])),
-        "goals_for": jnp.sum(done_f * score[:, 0]),
-        "goals_against": jnp.sum(done_f * score[:, 1]),
-        "game_steps": jnp.sum(done_f * episode.length.astype(jnp.float32)),
-    }
+    """One step's soccer statistics: the outcomes of the games that finished (``info["episode"]``, the pre-reset
+    game, counted by :class:`~marladona.evaluate.metrics.GameResults`; sums over games, the duration in control
+    steps as ``game_steps``) and the reward terms of the active blue agents (``reward/<term>``)."""
+    totals = GameResults.from_stats(info["episode"], 1.0).totals(done)
+    stats = {k: totals[k] for k in ("games", "wins", "draws", "losses", "goals_for", "goals_against", "ownership",
+                                    "passes", "ownership_losses")}
+    stats["game_steps"] = totals["duration_s"]  # control period 1: the duration in control steps
     maskf = mask.astype(jnp.float32)
     num_blue = mask.shape[1]
     for name, term in info["reward_terms"].items():
