@@ -70,7 +70,7 @@ def test_oldest_format1_run_resumes_as_it_was_trained_and_is_rewritten_in_the_cu
     assert (config.initial_field_level, config.initial_ball_level) == (None, None)
     assert config.env_params.ball_coupled_mass == config.env_params.ball_mass
     state, _ = train(dataclasses.replace(config, resume=str(run), iterations=2))
-    assert int(state.iteration) == 2 and int(state.stage.stage) == 0
+    assert int(state.iteration) == 2 and int(state.task.stage.stage) == 0
     saved = json.loads((run / "config.json").read_text())
     assert saved["format"] == migrations.FORMAT_VERSION
     assert migrations.config_from_saved(saved["config"], saved["format"]) == load_run_config(run)
