@@ -11,23 +11,19 @@ import warnings
 import jax
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.vector import AutoresetMode
+from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-pytest.importorskip("pettingzoo", reason="the adapters extra is not installed")
-pytest.importorskip("gymnasium", reason="the adapters extra is not installed")
-
-from gymnasium.utils.env_checker import check_env  # noqa: E402
-from gymnasium.vector import AutoresetMode  # noqa: E402
-from pettingzoo.test import parallel_api_test, parallel_seed_test  # noqa: E402
-
-from marladona.adapters.common import (  # noqa: E402
+from marladona.adapters.common import (
     AdapterConfig,
     flat_observation,
     observation_size,
     reset_games,
     split_observation,
 )
-from marladona.adapters.gymnasium import SoccerEnvGym, SoccerVectorEnv  # noqa: E402
-from marladona.adapters.pettingzoo import parallel_env  # noqa: E402
+from marladona.adapters.gymnasium import SoccerEnvGym, SoccerVectorEnv
+from marladona.adapters.pettingzoo import parallel_env
 
 EXTRAS = ("onnx", "onnxruntime", "pettingzoo", "gymnasium", "marladona.export", "marladona.adapters")
 

@@ -12,14 +12,13 @@ from pathlib import Path
 
 import jax
 import numpy as np
+import onnx  # the test extra includes the onnx extra: a missing package fails, it does not skip
+import onnxruntime as ort
 import pytest
 
-onnx = pytest.importorskip("onnx", reason="the onnx extra is not installed")
-ort = pytest.importorskip("onnxruntime", reason="the onnx extra is not installed")
-
-from marladona.config import EnvConfig  # noqa: E402
-from marladona.env.soccer import SoccerEnv  # noqa: E402
-from marladona.export import (  # noqa: E402
+from marladona.config import EnvConfig
+from marladona.env.soccer import SoccerEnv
+from marladona.export import (
     _distribution,
     build_actor_model,
     compare,
@@ -28,8 +27,8 @@ from marladona.export import (  # noqa: E402
     observation_layout,
     sample_observations,
 )
-from marladona.policy.gee import ActorCritic, NetworkConfig  # noqa: E402
-from marladona.train.checkpoint import load_checkpoint  # noqa: E402
+from marladona.policy.gee import ActorCritic, NetworkConfig
+from marladona.train.checkpoint import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 PRETRAINED = ROOT / "pretrained" / "3v3"

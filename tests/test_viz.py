@@ -72,10 +72,9 @@ def test_gif_and_mp4_of_a_game(tmp_path):
     assert not np.array_equal(images[0], images[-1])  # the players moved
     gif = iio.imread(write_gif(tmp_path / "g.gif", images, fps=4), index=None)
     assert gif.shape[0] == 5
-    mp4 = write_mp4(tmp_path / "g.mp4", images, fps=4)
-    if not mp4_available():
-        assert mp4 is None
-        pytest.skip(MP4_MISSING)
+    # imageio-ffmpeg is a dependency, so MP4 must be available wherever marladona is installed.
+    assert mp4_available(), MP4_MISSING
+    assert write_mp4(tmp_path / "g.mp4", images, fps=4) is not None
     assert (tmp_path / "g.mp4").stat().st_size > 5_000
 
 

@@ -60,10 +60,7 @@ def _policy(name: str):
     from marladona.policy.bot import bot_policy
     from marladona.policy.interface import random_policy, static_policy
 
-    policies = {"bot": bot_policy, "random": random_policy, "static": static_policy}
-    if name not in policies:
-        raise ValueError(f"--blue/--red={name!r} must be one of bot, random, static")
-    return policies[name]
+    return {"bot": bot_policy, "random": random_policy, "static": static_policy}[name]  # DemoArgs checked name
 
 
 def run_demo(args: DemoArgs = DemoArgs()) -> dict:

@@ -44,7 +44,13 @@ def observation_layout(env_config: Any, env_params: Any) -> dict[str, Any]:
     """The actor observation layout that an exported file expects, as a JSON-ready description: the fields of
     ``local`` with their entries and slices, the neighbour features per history step, frames, normalisation
     constants and masks. Built from the observation layout table (:mod:`marladona.env.layout`)."""
-    from marladona.env.layout import LOCAL_LAYOUT, LOCAL_SIZE, NEIGHBOUR_LAYOUT, layout_slices
+    from marladona.env.layout import (
+        ACTION_SIZE,
+        LOCAL_LAYOUT,
+        LOCAL_SIZE,
+        NEIGHBOUR_LAYOUT,
+        layout_slices,
+    )
 
     slices = layout_slices(LOCAL_LAYOUT)
     local = [{"name": e.name, "start": slices[e.name].start, "stop": slices[e.name].stop, "meaning": e.meaning,
@@ -72,7 +78,7 @@ def observation_layout(env_config: Any, env_params: Any) -> dict[str, Any]:
         "fields": {"field_lengths": [float(x) for x in env_params.field_lengths],
                    "goal_widths": [float(x) for x in env_params.goal_widths],
                    "field_width": float(env_params.field_width)},
-        "action": {"width": 5, "entries": ["v_x", "v_y", "v_theta", "k_x", "k_y"],
+        "action": {"width": ACTION_SIZE, "entries": ["v_x", "v_y", "v_theta", "k_x", "k_y"],
                    "range": [-1.0, 1.0], "frame": "agent body frame (x forward, y left)"},
     }
 
@@ -245,8 +251,9 @@ def _play_bot(key: jax.Array, sizes: jax.Array, env_params: Any, *, env: Any, st
     if steps:
         def step(carry, k):
             state, obs = carry
-            actions = get_adversary("bot")(k, obs.actor, env_params)
-            state, obs, *_ = env.step(jax.random.split(k, games), state, actions, env_params)
+            k_bot, k_env = jax.random.split(k)
+            actions = get_adversary("bot")(k_bot, obs.actor, env_params)
+            state, obs, *_ = env.step(jax.random.split(k_env, games), state, actions, env_params)
             return (state, obs), obs.actor
 
         _, seen = jax.lax.scan(step, (state, obs), jax.random.split(k_run, steps))

@@ -44,8 +44,8 @@ def use_host_devices(count: int | None = None) -> int:
         jax.config.update("jax_num_cpu_devices", want)  # refused once JAX's backends are initialised
     except RuntimeError:
         have = len(jax.local_devices(backend="cpu"))
-        if have != count:
-            raise RuntimeError(f"use_host_devices({count}) must run before JAX's first computation; JAX is "
+        if have != want:
+            raise RuntimeError(f"use_host_devices({want}) must run before JAX's first computation; JAX is "
                                f"already running with {have} CPU device(s)") from None
         return have
     return want

@@ -29,7 +29,7 @@ from marladona.policy.interface import join_teams
 from marladona.train.adversary import ADVERSARIES, get_adversary
 from marladona.train.config import TrainConfig
 
-SCRIPTED = ("bot", "static")
+SCRIPTED = tuple(ADVERSARIES)
 """Scripted adversaries (the registry's names)."""
 
 

@@ -30,10 +30,9 @@ from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH
 from marladona.sim2d.world import World, WorldStep
 
 
-def load_policy(blue: str, params):
+def load_policy(blue: str):
     """``(policy, EnvConfig overrides)`` for ``--blue``; the policy has the common signature ``(key, obs,
     env_params) -> actions [B, A, ACTION_SIZE]`` (:mod:`marladona.policy.interface`)."""
-    del params
     if blue == "bot":
         from marladona.policy.bot import bot_policy
 
@@ -71,7 +70,7 @@ class EnvWorld(World):
         self.team_size = team_size
         self.scales = scales
         base = SoccerEnv(EnvConfig(max_team_size=team_size)).default_params
-        policy, overrides = load_policy(blue, base)
+        policy, overrides = load_policy(blue)
         self.config = EnvConfig(max_team_size=team_size, substeps=substeps, auto_reset=False, **overrides)
         self.env = SoccerEnv(self.config)
         # the mid-range rolling resistance, adjusted so that its decay per cycle is the advertised ball_decay

@@ -167,7 +167,7 @@ class Trainer:
 
 def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str, float]:
     """Namespaced per-iteration scalars from the epoch's sums."""
-    m = {k: float(v) for k, v in raw.items() if np.ndim(v) == 0}  # per-adversary vectors stay in the state
+    m = {k: float(v) for k, v in raw.items() if np.ndim(v) == 0}  # non-scalar stats are not logged
     games, steps = m.pop("games"), m.pop("agent_steps")
     out: dict[str, float] = {}
     out["game/games"] = games

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from marladona.env.params import EnvParams
+from marladona.env.referee import team_of
 from marladona.evaluate.metrics import possession_events
 
 FORMAT = "marladona-replay"
@@ -42,7 +43,7 @@ def replay_from_recording(rec, params: EnvParams, game: int = 0, teams: tuple[st
     owner = np.asarray(rec.owner[:n, game], int)
     events = [{"t": int(t), "type": "goal", "team": int(k)} for t in range(1, n) for k in (0, 1)
               if score[t, k] > score[t - 1, k]]
-    team = np.where(owner < 0, -1, owner // m)
+    team = np.asarray(team_of(owner, 2 * m))
     events += [{"t": t, "type": kind, "team": k} for t, kind, k in possession_events(team.tolist(), owner.tolist())]
     events.sort(key=lambda e: (e["t"], e["type"]))
     hl, hw, ghw = (float(v) for v in rec.field[game])
