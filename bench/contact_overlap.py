@@ -1,4 +1,5 @@
-"""How far bodies overlap in play: bot-against-bot 3v3 games, for one or more contact-solver iteration counts.
+"""How far bodies overlap in play: bot-against-bot 3v3 games, for one or more contact models and contact-solver
+iteration counts.
 
 The rigid-contact solver (``marladona.env.physics``, projected Jacobi) resolves a single contact exactly in one
 iteration; coupled contacts (the light ball squeezed between two heavy agents, agent clusters) only partly. This
@@ -32,11 +33,12 @@ from marladona.policy.bot import bot_policy
 TEAM = 3
 
 
-def overlaps(contact_iterations: int, games: int, steps: int, seed: int) -> dict[str, np.ndarray]:
+def overlaps(contact_model: int, contact_iterations: int, games: int, steps: int,
+             seed: int) -> dict[str, np.ndarray]:
     """Per control step and game: deepest ball-agent and agent-agent overlap (m), agents touching the ball,
     and the finished games' goals."""
     env = marladona.SoccerEnv(marladona.EnvConfig(max_team_size=TEAM, contact_iterations=contact_iterations))
-    p = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
+    p = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM, contact_model=contact_model)
     a = env.num_agents
     touch = p.agent_radius + p.ball_radius
 
@@ -64,10 +66,10 @@ def overlaps(contact_iterations: int, games: int, steps: int, seed: int) -> dict
     return jax.device_get(run(jax.random.PRNGKey(seed)))
 
 
-def summarise(k: int, out: dict[str, np.ndarray]) -> dict:
+def summarise(model: int, k: int, out: dict[str, np.ndarray]) -> dict:
     ball, agents = out["ball"].ravel(), out["agents"].ravel()
     deep = out["ball"] > 0.02
-    return {"contact_iterations": k, "finished_games": int(out["done"].sum()), "goals": int(out["goals"].sum()),
+    return {"contact_model": model, "contact_iterations": k, "finished_games": int(out["done"].sum()), "goals": int(out["goals"].sum()),
             "ball_overlap_mean_mm": round(1000 * float(ball.mean()), 2),
             "ball_overlap_p99_mm": round(1000 * float(np.quantile(ball, 0.99)), 1),
             "ball_overlap_p999_mm": round(1000 * float(np.quantile(ball, 0.999)), 1),
@@ -82,7 +84,10 @@ def summarise(k: int, out: dict[str, np.ndarray]) -> dict:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--iterations", type=int, nargs="+", default=[1, 2, 16], help="contact iterations to compare")
+    ap.add_argument("--contact-models", type=int, nargs="+", default=[1, 2], choices=[1, 2],
+                    help="EnvParams.contact_model values to compare (1: the squeezed ball a rigid spacer; 2: the ball's "
+                         "contacts solved together, the default)")
+    ap.add_argument("--iterations", type=int, nargs="+", default=[1], help="contact iterations to compare")
     ap.add_argument("--games", type=int, default=2048, help="parallel games")
     ap.add_argument("--steps", type=int, default=750, help="control steps (0.08 s each)")
     ap.add_argument("--seed", type=int, default=0)
@@ -90,17 +95,18 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, jax {jax.__version__}; "
           f"{args.games} bot-against-bot 3v3 games x {args.steps} control steps")
     results = []
-    for k in args.iterations:
-        t0 = time.perf_counter()
-        r = summarise(k, overlaps(k, args.games, args.steps, args.seed))
-        results.append(r)
-        print(f"{k:>2} iteration(s): {r['goals']} goals in {r['finished_games']} finished games | ball in an agent: "
-              f"mean {r['ball_overlap_mean_mm']} mm, p99 {r['ball_overlap_p99_mm']}, p99.9 "
-              f"{r['ball_overlap_p999_mm']}, max {r['ball_overlap_max_mm']}; > 5 mm {100 * r['ball_over_5mm']:.2f} %, "
-              f"> 20 mm {100 * r['ball_over_20mm']:.2f} % ({100 * r['deep_with_2plus_touching']:.1f} % of these with "
-              f"2+ agents on the ball) | agents: p99.9 {r['agent_overlap_p999_mm']} mm, max "
-              f"{r['agent_overlap_max_mm']}, > 5 mm {100 * r['agent_over_5mm']:.3f} % "
-              f"({time.perf_counter() - t0:.0f} s)", flush=True)
+    for model in args.contact_models:
+        for k in args.iterations:
+            t0 = time.perf_counter()
+            r = summarise(model, k, overlaps(model, k, args.games, args.steps, args.seed))
+            results.append(r)
+            print(f"contact model {model}, {k:>2} iteration(s): {r['goals']} goals in {r['finished_games']} finished "
+                  f"games | ball in an agent: mean {r['ball_overlap_mean_mm']} mm, p99 {r['ball_overlap_p99_mm']}, "
+                  f"p99.9 {r['ball_overlap_p999_mm']}, max {r['ball_overlap_max_mm']}; > 5 mm "
+                  f"{100 * r['ball_over_5mm']:.2f} %, > 20 mm {100 * r['ball_over_20mm']:.2f} % "
+                  f"({100 * r['deep_with_2plus_touching']:.1f} % of these with 2+ agents on the ball) | agents: "
+                  f"p99.9 {r['agent_overlap_p999_mm']} mm, max {r['agent_overlap_max_mm']}, > 5 mm "
+                  f"{100 * r['agent_over_5mm']:.3f} % ({time.perf_counter() - t0:.0f} s)", flush=True)
     print(json.dumps({"games": args.games, "steps": args.steps, "seed": args.seed, "results": results}))
 
 

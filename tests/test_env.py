@@ -565,6 +565,21 @@ def test_post_and_end_wall_share_a_contact_row_without_losing_a_contact(env3):
         params.replace(wall_margin=0.3).validate(env3.config)
 
 
+def test_contact_model_is_validated_and_model_1_still_steps(env3):
+    """Every configuration states its contact model (2 by default) and its ball solve's steps, both validated
+    with the field's name; contact model 1, the physics of older checkpoints, still steps."""
+    params = env3.default_params
+    assert (params.contact_model, params.ball_solver_steps) == (2, 3)
+    with pytest.raises(ValueError, match=r"EnvParams.contact_model=3 is outside the allowed range \[1, 2\]"):
+        params.replace(contact_model=3).validate(env3.config)
+    with pytest.raises(ValueError, match=r"EnvParams.ball_solver_steps=0 is outside the allowed range \[1, 8\]"):
+        params.replace(ball_solver_steps=0).validate(env3.config)
+    old = params.replace(contact_model=1)
+    state, _ = env3.reset(keys(2), old)
+    state, *_ = env3.step(keys(2, 1), state, jnp.ones((2, env3.num_agents, 5)), old)
+    assert np.all(np.isfinite(np.asarray(state.pose)))
+
+
 # --------------------------------------------------------------------------------------------------------
 # Frames and determinism
 # --------------------------------------------------------------------------------------------------------

@@ -30,6 +30,7 @@ MJ_DT = 0.0001                # MuJoCo time step (s): 200 per substep of ours
 CONTACT_TIMECONST = 0.002     # MuJoCo soft-contact time constant (s), 20 MuJoCo steps
 FIELD_LEVEL = 3               # 5.4 x 3.6 m, goal 0.96 m: side walls at y = +-2.22, end walls at x = +-3.12
 PARK = (0.0, -3.0)            # where an unused agent slot waits (inactive: no physics at all)
+MIN_PATH = 0.3                # m; shorter paths are measured against the scene's longest (see Scene.bound)
 
 
 @dataclass
@@ -49,6 +50,9 @@ class Scene:
     ball_model: str = "planar"    # "rolling": a 3-D sphere rolling on the ground in MuJoCo
     impact_speed: float = 0.5     # normal approach speed (m/s) at which MuJoCo's restitution is calibrated
     bound: float = 0.02           # asserted bound on the relative error (docs/fidelity.md)
+    yaw_bound: float | None = None  # bound on the yaw error against the yaw turned (default: bound)
+    # A body moved less than MIN_PATH (a standing agent shoved aside) is held to the bound times the scene's
+    # longest path instead of its own.
     known_issue: str | None = None  # a disagreement traced to our physics (strict xfail until it is fixed)
 
 
@@ -84,16 +88,30 @@ SCENES = [
           agent_vel=[(0.0, 0.0, 0.0)] * 3,
           agent_cmd=[[(0.0, (0.6, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))]]),
     # The light ball between heavy bodies (docs/fidelity.md, "Coupled contacts"). An agent drives the ball into
-    # the side wall and keeps pushing: while pushing, ours runs up to 1.8 cm behind MuJoCo's (the same without
-    # the squeezed ball's solver mass, so it is the pushing phase, not traced further); at rest both stop with
-    # the ball between agent and wall, within 3 mm.
+    # the side wall and keeps pushing.
     Scene("pin_ball_wall", duration=3.0, agent_pose=[(0.5, 1.2, math.pi / 2)], agent_vel=[(0.0, 0.0, 0.0)],
-          agent_cmd=[[(0.0, (0.5, 0.0, 0.0))]], ball_pos=(0.5, 1.352), bound=0.03),
+          agent_cmd=[[(0.0, (0.5, 0.0, 0.0))]], ball_pos=(0.5, 1.352)),
+    # Two agents run at the ball from opposite sides, 3 cm off-centre, until it squirts out: an unstable scene,
+    # in which MuJoCo itself moves the ball by 7 mm when the offset changes by 1 mm. Ours is 1.5 cm off at the
+    # squirt, which a 2 mm change of the offset gives (docs/fidelity.md): bound 3 % of the longest path.
     Scene("ball_squeeze", duration=3.0, agent_pose=[(-0.6, 0.0, 0.0), (0.6, 0.03, math.pi)],
           agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.5, 0.0, 0.0))], [(0.0, (0.4, 0.0, 0.0))]],
-          ball_pos=(0.0, 0.0),
-          known_issue="MuJoCo squeezes the light ball out sideways at once; ours holds it as a spacer between "
-                      "the pushing agents, and it escapes later and elsewhere"),
+          ball_pos=(0.0, 0.0), bound=0.03),
+    # An agent pushes the ball along the end wall, heading slightly into it (the ball behind the goal line):
+    # the ball wedged between the agent and the wall slides along the wall.
+    Scene("push_ball_along_wall", duration=1.9, agent_pose=[(2.95, -1.2, math.pi / 2 - 0.35)],
+          agent_vel=[(0.0, 0.0, 0.0)], agent_cmd=[[(0.0, (0.35, 0.0, 0.0))]], ball_pos=(3.07, -1.107)),
+    # An agent dribbles the ball past a standing agent whose disc overlaps the ball's path.
+    Scene("ball_past_agent", duration=3.0, agent_pose=[(-1.0, 0.0, 0.0), (-0.3, 0.12, 0.0)],
+          agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.35, 0.0, 0.0))], [(0.0, (0.0, 0.0, 0.0))]],
+          ball_pos=(-0.848, 0.0)),
+    # An agent pushes the ball into a goal post off-centre; the ball slides round it, and the friction at the
+    # ball turns the agent: 0.05 of 0.56 rad apart from MuJoCo's (docs/fidelity.md), bound 10 % of the yaw turned.
+    Scene("ball_post", duration=3.0, agent_pose=[(2.0, 0.42, 0.0)], agent_vel=[(0.0, 0.0, 0.0)],
+          agent_cmd=[[(0.0, (0.35, 0.0, 0.0))]], ball_pos=(2.152, 0.42), yaw_bound=0.1),
+    # The ball bounces off a goal post off-centre (restitution 0.5, no friction).
+    Scene("ball_post_bouncy", duration=2.0, ball_pos=(2.0, 0.4), ball_vel=(0.8, 0.0), ball_damping=0.3,
+          overrides={"restitution_static": 0.5, "friction_ball": 0.0}, impact_speed=0.6),
 ]
 
 
@@ -215,6 +233,11 @@ def build_mjcf(scene: Scene) -> str:
         parts.append(f'    <geom name="wall{i}" type="box" pos="{cx} {cy} {z}" size="{hx} {hy} 0.5" '
                      f'{inert}/>')
         statics.append(f"wall{i}")
+    ghw = 0.5 * p.goal_widths[FIELD_LEVEL]
+    for i, (sx, sy) in enumerate([(1, 1), (1, -1), (-1, 1), (-1, -1)]):
+        parts.append(f'    <geom name="post{i}" type="cylinder" pos="{sx * hl} {sy * ghw} {z}" '
+                     f'size="{p.post_radius} 0.5" {inert}/>')
+        statics.append(f"post{i}")
     agents = []
     for i, (ax, ay, _) in enumerate(scene.agent_pose):
         inertia = f"{p.agent_inertia} {p.agent_inertia} {p.agent_inertia}"
@@ -296,9 +319,12 @@ def run_mujoco(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
             data.qvel[dof["brot"]:dof["brot"] + 3] = (-scene.ball_vel[1] / r, scene.ball_vel[0] / r, 0.0)
     agents = np.zeros((n, max(num_a, 1), 3))
     balls = np.zeros((n, 2))
+    kick = _mujoco_kick(scene, model, data, adr, dof) if num_a and scene.ball_pos is not None else None
     for k in range(n):
         data.ctrl[:] = np.array([_cmd_at(sch, k * p.dt) for sch in scene.agent_cmd]).ravel() if num_a else []
         for _ in range(per_sub):
+            if kick is not None:
+                kick()
             mujoco.mj_step(model, data)
         for i in range(num_a):
             agents[k, i] = (scene.agent_pose[i][0] + data.qpos[adr[f"a{i}x"]],
@@ -307,6 +333,33 @@ def run_mujoco(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         if scene.ball_pos is not None:
             balls[k] = (scene.ball_pos[0] + data.qpos[adr["bx"]], scene.ball_pos[1] + data.qpos[adr["by"]])
     return agents, balls
+
+
+def _mujoco_kick(scene: Scene, model, data, adr: dict, dof: dict):
+    """The kick law on the MuJoCo side, as ours applies it: while the ball centre lies in an agent's kickable
+    area (closer than ``kick_radius``, in front, within ``kick_half_width`` laterally), that agent pushes the
+    ball with ``kick_gain * (v_kick - v_ball)``, summed over kickers; the scenes command no kick (v_kick = 0),
+    so a kickable ball is braked. Returns a function that sets the force before each MuJoCo step."""
+    p = _params(scene)
+    ball = model.body("ball").id
+    x0 = [(pose[0], pose[1]) for pose in scene.agent_pose]
+    b0 = scene.ball_pos
+
+    def apply() -> None:
+        bx, by = b0[0] + data.qpos[adr["bx"]], b0[1] + data.qpos[adr["by"]]
+        bvx, bvy = data.qvel[dof["bx"]], data.qvel[dof["by"]]
+        fx = fy = 0.0
+        for i, (ax0, ay0) in enumerate(x0):
+            dx, dy = bx - ax0 - data.qpos[adr[f"a{i}x"]], by - ay0 - data.qpos[adr[f"a{i}y"]]
+            th = data.qpos[adr[f"a{i}yaw"]]
+            c, s = math.cos(th), math.sin(th)
+            if (dx * dx + dy * dy < p.kick_radius ** 2 and c * dx + s * dy > 0
+                    and abs(-s * dx + c * dy) < p.kick_half_width):
+                fx -= p.kick_gain * bvx
+                fy -= p.kick_gain * bvy
+        data.xfrc_applied[ball, :2] = (fx, fy)
+
+    return apply
 
 
 # --- comparison -----------------------------------------------------------------------------------------
@@ -345,21 +398,52 @@ def _marks(scene: Scene) -> list:
 @pytest.mark.parametrize("scene", [pytest.param(s, id=s.name, marks=_marks(s)) for s in SCENES])
 def test_trajectories_agree_with_mujoco(scene):
     rows = compare(scene)
+    longest = max(r["path_m"] for r in rows.values())
+    assert longest > MIN_PATH, f"{scene.name}: the scene must move its bodies"
     for body, r in rows.items():
-        assert r["path_m"] > 0.3, f"{scene.name}/{body}: the scene must move the body"
-        assert r["rel_err"] < scene.bound, f"{scene.name}/{body}: {r}"
+        assert r["max_err_m"] < scene.bound * max(r["path_m"], longest if r["path_m"] < MIN_PATH else 0.0), \
+            f"{scene.name}/{body}: {r}"
         if "turned_rad" in r and r["turned_rad"] > 0.5:
-            assert r["yaw_err_rad"] < scene.bound * r["turned_rad"], f"{scene.name}/{body}: {r}"
+            yaw_bound = scene.bound if scene.yaw_bound is None else scene.yaw_bound
+            assert r["yaw_err_rad"] < yaw_bound * r["turned_rad"], f"{scene.name}/{body}: {r}"
 
 
-@pytest.mark.parametrize("name", ["pin_ball_wall", "ball_squeeze"])
+@pytest.mark.parametrize("name", ["pin_ball_wall", "ball_squeeze", "push_ball_along_wall", "ball_post"])
 def test_squeezed_ball_stays_outside_the_agents(name):
-    """The ball between a pushing agent and a wall, or between two agents, overlaps them by less than 1 cm (MuJoCo:
-    about 1 mm); without the squeezed ball's solver mass (``ball_coupled_mass``) the agents overran it."""
+    """The ball between a pushing agent and a wall, a post or a second agent overlaps the agents by less than
+    2 mm (MuJoCo: about 1 mm); with every ball row solved alone at the ball's own mass (contact model 1 without
+    its rigid spacer) the agents overran the ball between two agents by more than 3 cm."""
     scene = next(s for s in SCENES if s.name == name)
-    assert max_penetration(scene, *run_ours(scene)) < 0.01
-    light = Scene(**{**scene.__dict__, "overrides": {"ball_coupled_mass": EnvParams().ball_mass}})
-    assert max_penetration(light, *run_ours(light)) > 0.03
+    assert max_penetration(scene, *run_ours(scene)) < 0.002
+    if name == "ball_squeeze":
+        light = Scene(**{**scene.__dict__, "overrides": {"contact_model": 1, "ball_coupled_mass": EnvParams().ball_mass}})
+        assert max_penetration(light, *run_ours(light)) > 0.03
+
+def _old_physics(scene: Scene) -> Scene:
+    return Scene(**{**scene.__dict__, "overrides": {**scene.overrides, "contact_model": 1, "ball_coupled_mass": 27.4}})
+
+
+def test_ball_pushed_along_the_wall_moves_as_in_mujoco_only_with_the_current_contact_model():
+    """Contact model 1 (the squeezed ball 27.4 kg in every direction) held the ball pushed along the wall almost
+    still; the current model follows MuJoCo (the scene's bound), the old one is off by more than 30 %."""
+    scene = next(s for s in SCENES if s.name == "push_ball_along_wall")
+    mj = run_mujoco(scene)
+    assert compare(scene, mujoco_run=mj)["ball"]["rel_err"] < scene.bound
+    assert compare(_old_physics(scene), mujoco_run=mj)["ball"]["rel_err"] > 0.3
+
+
+def _exit_direction(balls: np.ndarray) -> float:
+    d = balls[-1] - balls[-25]
+    return math.degrees(math.atan2(d[1], d[0]))
+
+
+def test_post_bounce_leaves_in_mujocos_direction():
+    """With restitution, the ball bounced off a post leaves in MuJoCo's direction (within 2 degrees), because the
+    bounce takes the normal at the impact point; contact model 1 took it up to a substep's travel earlier."""
+    scene = next(s for s in SCENES if s.name == "ball_post_bouncy")
+    mj = _exit_direction(run_mujoco(scene)[1])
+    assert abs(_exit_direction(run_ours(scene)[1]) - mj) < 2.0
+    assert abs(_exit_direction(run_ours(_old_physics(scene))[1]) - mj) > 4.0
 
 
 def test_mujoco_scene_is_sensitive_to_the_physics():

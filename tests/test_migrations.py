@@ -48,6 +48,7 @@ def test_format1_run_loads_with_its_saved_values():
     assert config.stages == StageConfig(team_size_min=(1,), team_size_max=(1,), dense_scale=(0.5,),
                                         static_share=(0.5,))
     assert config.env_params.ball_coupled_mass == 27.4
+    assert config.env_params.contact_model == 1          # trained on the physics before contact model 2
     trainer = Trainer(config)
     template = trainer.state_template()
     shapes = lambda tree: [(x.shape, x.dtype) for x in jax.tree.leaves(tree)]
@@ -69,6 +70,7 @@ def test_oldest_format1_run_resumes_as_it_was_trained_and_is_rewritten_in_the_cu
     assert (config.devices, config.stages, config.static_share) == (1, StageConfig.off(), 0.25)
     assert (config.initial_field_level, config.initial_ball_level) == (None, None)
     assert config.env_params.ball_coupled_mass == config.env_params.ball_mass
+    assert config.env_params.contact_model == 1
     state, _ = train(dataclasses.replace(config, resume=str(run), iterations=2))
     assert int(state.iteration) == 2 and int(state.task.stage.stage) == 0
     saved = json.loads((run / "config.json").read_text())
@@ -97,13 +99,26 @@ def test_unknown_formats_are_refused_by_name(tmp_path):
 
 def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
     """Migrations leave a current config alone; the shipped checkpoint (format 1) was trained with this
-    release's defaults (recipe and physics) and loads as such."""
+    release's defaults but for the contact model (1, the physics before) and loads as such."""
     data = config_to_dict(TrainConfig())
+    model_1 = TrainConfig().env_params.replace(contact_model=1)
     assert migrations.config_from_saved(data, migrations.FORMAT_VERSION) == TrainConfig()
-    assert migrations.config_from_saved(data, 1) == TrainConfig()
+    assert migrations.config_from_saved(data, 1) == dataclasses.replace(TrainConfig(), env_params=model_1)
     assert ckpt_lib.read_meta(ROOT / "pretrained" / "3v3")["format"] == 1
     _, shipped = marladona.load_checkpoint(ROOT / "pretrained" / "3v3")
     default = TrainConfig()
     assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
         default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
-    assert shipped.env == default.env and shipped.env_params == default.env_params
+    assert shipped.env == default.env and shipped.env_params == model_1
+
+
+def test_format2_configs_keep_contact_model_1_and_the_current_format_states_its_model():
+    """Configs of format 2 were trained on contact model 1 and load it (the shipped ``pretrained/3v3`` among
+    them); a config written now states contact model 2 and reads back as it was written."""
+    fresh = config_to_dict(TrainConfig())
+    assert fresh["env_params"]["contact_model"] == 2
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).env_params.contact_model == 2
+    old = {**fresh, "env_params": {k: v for k, v in fresh["env_params"].items()
+                                   if k not in ("contact_model", "ball_solver_steps", "wall_solver_mass")}}
+    assert migrations.config_from_saved(old, 2).env_params.contact_model == 1
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.env_params.contact_model == 1

@@ -97,12 +97,24 @@ class EnvParams:
     """Ball radius (m)."""
     ball_mass: float = 0.044
     """Ball mass (kg)."""
+    contact_model: int = struct.field(pytree_node=False, default=2)
+    """Revision of the contact model, saved with every configuration so that a checkpoint states the physics it
+    was trained with. 2 (the current physics): the ball's contacts are solved together, at the ball's own mass
+    (``physics._exact_ball_rows``), and a bounce off a goal post takes the normal at the contact point. 1: the
+    physics before, in which a squeezed ball was a rigid spacer of ``ball_coupled_mass`` in every direction
+    (configurations saved before this field existed load with 1)."""
+    ball_solver_steps: int = struct.field(pytree_node=False, default=3)
+    """Newton steps of the ball's contact solve per solver iteration (contact model 2). One is exact for a ball
+    with one contact; a ball squeezed between two bodies or pushed along a wall needs two or three
+    (docs/fidelity.md, "Coupled contacts")."""
+    wall_solver_mass: float = 1000.0
+    """Mass (kg) the ball's contact solve gives walls and posts, a stiff stand-in for their infinite mass: a ball
+    pressed into a wall by an agent gives way at ``agent_mass / wall_solver_mass`` of the agent's speed until the
+    penetration correction pushes it back (contact model 2)."""
     ball_coupled_mass: float = 27.4
-    """Mass (kg) the contact solver gives the ball while two or more of its contacts (agents, walls, posts) are
-    touching or close within the substep. Squeezed between heavy bodies, the light ball is a rigid spacer that
-    stops them, which a Jacobi sweep cannot pass on at the ball's own mass (docs/fidelity.md, "Coupled
-    contacts"). 5x the agent mass, so that one sweep stops an agent at it. Set it to ``ball_mass`` to turn
-    this off."""
+    """Contact model 1 only: mass (kg) the contact solver gave the ball, in every direction, while two or more of
+    its contacts were touching or close within the substep (a rigid spacer). Contact model 2 solves the ball's
+    contacts together and does not use it."""
     ball_damping_min: float = 0.29
     """Lower bound of the ball's rolling-resistance decay rate (1/s), drawn per game at reset. The public code's
     rolling torque c in (6e-5, 1e-4) N m s on a rolling 0.044 kg ball is this linear decay in (0.29, 0.48)."""
@@ -244,7 +256,7 @@ class EnvParams:
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
         for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass",
-                     "ball_coupled_mass", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
+                     "ball_coupled_mass", "wall_solver_mass", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
                      "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",
                      "ref_half_length", "ref_half_width", "ball_direction_std"):
@@ -255,6 +267,8 @@ class EnvParams:
                      "restitution_threshold",
                      "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
+        check_int("EnvParams.contact_model", self.contact_model, 1, 2)
+        check_int("EnvParams.ball_solver_steps", self.ball_solver_steps, 1, 8)
         for name in ("restitution_agent_agent", "restitution_agent_ball", "restitution_static", "contact_erp"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, 1.0)
         check_range("EnvParams.ball_damping_min", self.ball_damping_min, 0.0, None)

@@ -161,10 +161,38 @@ def _static_contacts(px, py, vx, vy, radius, geo: Geometry, params: EnvParams):
     sep_end = geo.hl + params.wall_margin - sx * px - radius
     sep_post = pd2 * inv_pdist - radius - params.post_radius
     post = sep_post < sep_end
-    nx = jnp.stack([jnp.where(post, pdx * inv_pdist, -sx), jnp.zeros_like(px)])
-    ny = jnp.stack([jnp.where(post, pdy * inv_pdist, 0.0), -sy])
+    pnx, pny = pdx * inv_pdist, pdy * inv_pdist
+    e = params.restitution_static
+    if params.contact_model >= 2 and not (isinstance(e, (int, float)) and e == 0):   # a constant 0: no bounce
+        pnx, pny, sep_post = _post_impact_normal(pdx, pdy, vx, vy, pnx, pny, sep_post, radius, params)
+    nx = jnp.stack([jnp.where(post, pnx, -sx), jnp.zeros_like(px)])
+    ny = jnp.stack([jnp.where(post, pny, 0.0), -sy])
     sep = jnp.stack([jnp.where(post, sep_post, sep_end), geo.hw + params.wall_margin - sy * py - radius])
     return nx, ny, sep, vx[None] * nx + vy[None] * ny
+
+
+def _post_impact_normal(dx, dy, vx, vy, nx, ny, sep, radius, params: EnvParams):
+    """The post contact's normal and gap at the point of impact for a disc that would bounce off the post
+    within this substep (``dx, dy``: disc centre minus post centre; ``nx, ny, sep``: normal and gap now).
+
+    A bounce is applied up to one substep's travel before the touch (:func:`_normal_target`); on a round post
+    the normal there differs from the one at the touch, so the disc would leave in the wrong direction. The
+    touch is where the straight path ``d + v t`` first reaches the distance ``radius + post_radius`` (within
+    this substep); its direction is the normal, the current gap along it the row's gap. Contacts that do not
+    bounce, or whose path misses the post, keep ``(nx, ny, sep)``."""
+    reach = radius + params.post_radius
+    vn = vx * nx + vy * ny
+    bounce = ((sep + params.dt * jnp.minimum(vn, 0.0) < params.contact_slop) & (vn < -params.restitution_threshold)
+              & (params.restitution_static > 0))
+    dv = dx * vx + dy * vy
+    vv = vx * vx + vy * vy + 1e-12
+    disc = dv * dv - vv * (dx * dx + dy * dy - reach * reach)
+    t = jnp.clip((-dv - jnp.sqrt(jnp.maximum(disc, 0.0))) / vv, 0.0, params.dt)
+    hx, hy = dx + t * vx, dy + t * vy
+    inv = jax.lax.rsqrt(hx * hx + hy * hy + 1e-12)
+    use = bounce & (disc > 0)
+    hnx, hny = jnp.where(use, hx * inv, nx), jnp.where(use, hy * inv, ny)
+    return hnx, hny, jnp.where(use, dx * hnx + dy * hny - reach, sep)
 
 
 class Impulses(NamedTuple):
@@ -244,21 +272,14 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     o_act = o_sep < SPECULATIVE_MARGIN
     o_target = _normal_target(o_sep, o_vn0, params.restitution_static, params)
 
-    # ---- the squeezed ball: a rigid spacer -----------------------------------------------------------
-    # A Jacobi sweep passes momentum through a body at most at that body's mass, so heavy agents pushing on
-    # the light ball from two sides (or against a wall) would overrun it. While two or more of the ball's
-    # contacts are touching or close within this substep, the solver gives it ``ball_coupled_mass``.
-    closing = lambda gap, vn: gap + dt * jnp.minimum(vn, 0.0) < params.contact_slop
-    touches = (jnp.sum(bpair & closing(bsep, bvn0), axis=0)
-               + jnp.sum(o_act & closing(o_sep, o_vn0), axis=0))                                # [B]
-    m_ball = jnp.where(touches >= 2, params.ball_coupled_mass, params.ball_mass)                 # [B]
-    inv_mb = 1.0 / m_ball
-    # Effective masses (inverse of the contact's inverse mass): constants but for the ball's contacts.
-    kn, kt = 1.0 / (2.0 * inv_ma), 1.0 / (2.0 * inv_ma + 2.0 * r2i)
-    b_kn, b_kt = (1.0 / (inv_ma + inv_mb))[None], (1.0 / (inv_ma + inv_mb + r2i))[None]       # [1, B]
-    s_kn, s_kt = params.agent_mass, 1.0 / (inv_ma + r2i)
-    o_k = m_ball[None]                                                                         # ball: no spin
     mu_aa, mu_b, mu_s = params.friction_agent_agent, params.friction_ball, params.friction_static
+    kn, kt = 1.0 / (2.0 * inv_ma), 1.0 / (2.0 * inv_ma + 2.0 * r2i)
+    s_kn, s_kt = params.agent_mass, 1.0 / (inv_ma + r2i)
+    if params.contact_model == 1:
+        ball_rows = _spacer_ball_rows(bsep, bvn0, bpair, bnx, bny, btarget, o_sep, o_vn0, o_act, o_nx, o_ny,
+                                      o_target, params)
+    else:
+        ball_rows = _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, params)
 
     def body(_, carry):
         vx, vy, w, bvx, bvy, imp = carry
@@ -271,18 +292,12 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
         dvx = inc @ (d_lam * nx - d_mu * ny)
         dvy = inc @ (d_lam * ny + d_mu * nx)
         dw = -(inc_abs @ d_mu) * ra
-        # agent-ball: the impulse acts on the ball, minus it on the agent
-        brvx = bvx[None] - vx
-        brvy = bvy[None] - vy
-        blam, bmu, b_dlam, b_dmu = _row_update(imp.blam, imp.bmu, bpair, brvx * bnx + brvy * bny,
-                                               -brvx * bny + brvy * bnx - w * ra, btarget, b_kn, b_kt, mu_b)
-        fx = b_dlam * bnx - b_dmu * bny
-        fy = b_dlam * bny + b_dmu * bnx
-        dvx = dvx - fx
-        dvy = dvy - fy
+        # the ball's rows (agent-ball, ball-wall, ball-post): the ball's new velocity and the increments of the
+        # agent-ball impulses (acting on the ball; minus them on the agent)
+        bvx, bvy, blam, bmu, o_lam, o_mu, b_dlam, b_dmu = ball_rows(vx, vy, w, bvx, bvy, imp)
+        dvx = dvx - (b_dlam * bnx - b_dmu * bny)
+        dvy = dvy - (b_dlam * bny + b_dmu * bnx)
         dw = dw - b_dmu * ra
-        dbx = jnp.sum(fx, axis=0)
-        dby = jnp.sum(fy, axis=0)
         # agents' static contacts
         s_lam, s_mu, s_dlam, s_dmu = _row_update(imp.s_lam, imp.s_mu, s_act, vx[None] * s_nx + vy[None] * s_ny,
                                                  -vx[None] * s_ny + vy[None] * s_nx - w[None] * ra, s_target,
@@ -290,22 +305,125 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
         dvx = dvx + jnp.sum(s_dlam * s_nx - s_dmu * s_ny, axis=0)
         dvy = dvy + jnp.sum(s_dlam * s_ny + s_dmu * s_nx, axis=0)
         dw = dw - jnp.sum(s_dmu, axis=0) * ra
-        # the ball's static contacts
-        o_lam, o_mu, o_dlam, o_dmu = _row_update(imp.o_lam, imp.o_mu, o_act, bvx[None] * o_nx + bvy[None] * o_ny,
-                                                 -bvx[None] * o_ny + bvy[None] * o_nx, o_target, o_k, o_k, mu_b)
-        dbx = dbx + jnp.sum(o_dlam * o_nx - o_dmu * o_ny, axis=0)
-        dby = dby + jnp.sum(o_dlam * o_ny + o_dmu * o_nx, axis=0)
         vx = vx + inv_ma * dvx
         vy = vy + inv_ma * dvy
         w = w + inv_ia * dw
-        bvx = bvx + inv_mb * dbx
-        bvy = bvy + inv_mb * dby
         return vx, vy, w, bvx, bvy, Impulses(lam, mu_acc, blam, bmu, s_lam, s_mu, o_lam, o_mu)
 
     z_pair, z_ball, z_s, z_o = (jnp.zeros_like(v) for v in (dx, bdx, s_sep, o_sep))
     start = Impulses(z_pair, z_pair, z_ball, z_ball, z_s, z_s, z_o, z_o)
     vx, vy, w, bvx, bvy, _ = jax.lax.fori_loop(0, iterations, body, (vx, vy, w, b.bvx, b.bvy, start), unroll=True)
     return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
+
+
+def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, params: EnvParams):
+    """The ball's rows of one solver iteration, solved together (contact model 2): a function of the agents'
+    velocities ``vx, vy, w`` ``[A, B]``, the ball's ``bvx, bvy`` ``[B]`` and the accumulated impulses, returning
+    the ball's new velocity, the new accumulated impulses of its agent and static rows and the increments of the
+    agent rows.
+
+    Every contact of the ball, with the agents (``bpair``, normals ``bnx, bny`` from the agent to the ball) and
+    with its nearest wall and post (``o_act``, normals into the ball), is a projected normal-plus-friction row
+    against a partner of fixed velocity and its own effective mass: an agent's mass for the normal, its mass
+    and spin for the friction; a wall or post ``wall_solver_mass``. Given the ball's velocity ``v`` every row's
+    impulse follows, so the ball's momentum balance ``m (v - v0) = sum of the impulses (v)`` is a 2-D
+    piecewise-linear equation in ``v``, solved by ``ball_solver_steps`` semi-smooth Newton steps from ``v0``
+    (the first with every touching row taken as active). A ball between two agents, or an agent and a wall,
+    moves as the contacts allow together: heavy along a blocked direction, at its own mass along a free one.
+    Exact for one contact in one step; no row is solved at a mass it does not have."""
+    inv_ma = 1.0 / params.agent_mass
+    ra = params.agent_radius
+    m = params.ball_mass
+    mu_b = params.friction_ball
+    a_kn = params.agent_mass
+    a_kt = 1.0 / (inv_ma + ra * ra / params.agent_inertia)
+    ms = params.wall_solver_mass
+    num_a = bnx.shape[0]
+    nx = jnp.concatenate([bnx, o_nx])
+    ny = jnp.concatenate([bny, o_ny])
+    act = jnp.concatenate([bpair, o_act])
+    target = jnp.concatenate([btarget, o_target])
+    kn = jnp.concatenate([jnp.full((num_a, 1), a_kn), jnp.full((2, 1), ms)])
+    kt = jnp.concatenate([jnp.full((num_a, 1), a_kt), jnp.full((2, 1), ms)])
+    steps = params.ball_solver_steps
+
+    def rows(ux, uy, uw, vbx, vby, lam0, mu0):
+        rvx = vbx[None] - ux
+        rvy = vby[None] - uy
+        lam_try = lam0 + kn * (target - (rvx * nx + rvy * ny))
+        lam = jnp.where(act, jnp.maximum(lam_try, 0.0), 0.0)
+        mu_try = mu0 - kt * (-rvx * ny + rvy * nx - uw)
+        lim = mu_b * lam
+        mu = jnp.where(act, jnp.clip(mu_try, -lim, lim), 0.0)
+        return lam_try, lam, mu_try, mu
+
+    def ball_rows(vx, vy, w, bvx, bvy, imp: Impulses):
+        zeros = jnp.zeros((2,) + bvx.shape)
+        ux, uy, uw = (jnp.concatenate([vx, zeros]), jnp.concatenate([vy, zeros]),
+                      jnp.concatenate([w * ra, zeros]))
+        lam0 = jnp.concatenate([imp.blam, imp.o_lam])
+        mu0 = jnp.concatenate([imp.bmu, imp.o_mu])
+        vbx, vby = bvx, bvy
+        for k in range(steps):
+            lam_try, lam, mu_try, mu = rows(ux, uy, uw, vbx, vby, lam0, mu0)
+            d_lam, d_mu = lam - lam0, mu - mu0
+            fx = m * (vbx - bvx) - jnp.sum(d_lam * nx - d_mu * ny, axis=0)
+            fy = m * (vby - bvy) - jnp.sum(d_lam * ny + d_mu * nx, axis=0)
+            on = act & (lam_try > 0.0)
+            if k == 0:   # the first step also takes the rows in touch (gap below the slop) as active
+                on = on | (act & (target > -params.contact_slop / params.dt))
+            lim = mu_b * jnp.maximum(lam_try, 0.0)
+            stick = on & (jnp.abs(mu_try) <= lim)
+            c_n = jnp.where(on, kn, 0.0)
+            c_t = jnp.where(stick, kt, 0.0)
+            c_s = jnp.where(on & ~stick, jnp.where(mu_try < 0, -mu_b, mu_b) * kn, 0.0)
+            # d(-impulse)/dv: normal kn n n^T, sticking friction kt t t^T, sliding friction +-mu kn t n^T
+            jxx = m + jnp.sum(c_n * nx * nx + c_t * ny * ny - c_s * ny * nx, axis=0)
+            jxy = jnp.sum((c_n - c_t) * nx * ny - c_s * ny * ny, axis=0)
+            jyx = jnp.sum((c_n - c_t) * nx * ny + c_s * nx * nx, axis=0)
+            jyy = m + jnp.sum(c_n * ny * ny + c_t * nx * nx + c_s * nx * ny, axis=0)
+            inv_det = 1.0 / (jxx * jyy - jxy * jyx)
+            vbx = vbx - inv_det * (jyy * fx - jxy * fy)
+            vby = vby - inv_det * (jxx * fy - jyx * fx)
+        _, lam, _, mu = rows(ux, uy, uw, vbx, vby, lam0, mu0)
+        return (vbx, vby, lam[:num_a], mu[:num_a], lam[num_a:], mu[num_a:], lam[:num_a] - imp.blam,
+                mu[:num_a] - imp.bmu)
+
+    return ball_rows
+
+
+def _spacer_ball_rows(bsep, bvn0, bpair, bnx, bny, btarget, o_sep, o_vn0, o_act, o_nx, o_ny, o_target,
+                      params: EnvParams):
+    """The ball's rows of one solver iteration in contact model 1 (the physics of configurations saved before
+    contact model 2; same interface as :func:`_exact_ball_rows`): every row solved alone, one Jacobi update,
+    and while two or more of the ball's contacts are touching or close within this substep the ball is a rigid
+    spacer of ``ball_coupled_mass`` in every direction (a Jacobi sweep passes momentum through a body at most
+    at that body's mass, so the agents would overrun the light ball)."""
+    dt = params.dt
+    inv_ma = 1.0 / params.agent_mass
+    ra = params.agent_radius
+    r2i = ra * ra / params.agent_inertia
+    mu_b = params.friction_ball
+    closing = lambda gap, vn: gap + dt * jnp.minimum(vn, 0.0) < params.contact_slop
+    touches = (jnp.sum(bpair & closing(bsep, bvn0), axis=0)
+               + jnp.sum(o_act & closing(o_sep, o_vn0), axis=0))                                # [B]
+    m_ball = jnp.where(touches >= 2, params.ball_coupled_mass, params.ball_mass)                 # [B]
+    inv_mb = 1.0 / m_ball
+    b_kn, b_kt = (1.0 / (inv_ma + inv_mb))[None], (1.0 / (inv_ma + inv_mb + r2i))[None]       # [1, B]
+    o_k = m_ball[None]                                                                         # ball: no spin
+
+    def ball_rows(vx, vy, w, bvx, bvy, imp: Impulses):
+        brvx = bvx[None] - vx
+        brvy = bvy[None] - vy
+        blam, bmu, b_dlam, b_dmu = _row_update(imp.blam, imp.bmu, bpair, brvx * bnx + brvy * bny,
+                                               -brvx * bny + brvy * bnx - w * ra, btarget, b_kn, b_kt, mu_b)
+        o_lam, o_mu, o_dlam, o_dmu = _row_update(imp.o_lam, imp.o_mu, o_act, bvx[None] * o_nx + bvy[None] * o_ny,
+                                                 -bvx[None] * o_ny + bvy[None] * o_nx, o_target, o_k, o_k, mu_b)
+        dbx = jnp.sum(b_dlam * bnx - b_dmu * bny, axis=0) + jnp.sum(o_dlam * o_nx - o_dmu * o_ny, axis=0)
+        dby = jnp.sum(b_dlam * bny + b_dmu * bnx, axis=0) + jnp.sum(o_dlam * o_ny + o_dmu * o_nx, axis=0)
+        return bvx + inv_mb * dbx, bvy + inv_mb * dby, blam, bmu, o_lam, o_mu, b_dlam, b_dmu
+
+    return ball_rows
 
 
 def _normal_target(sep: jax.Array, vn0: jax.Array, restitution, params: EnvParams) -> jax.Array:

@@ -2,7 +2,7 @@
 
 A checkpoint is a directory::
 
-    checkpoint.json      {"format": 2, "iteration": N, "config": <TrainConfig as JSON>}
+    checkpoint.json      {"format": 3, "iteration": N, "config": <TrainConfig as JSON>}
     policy.msgpack       the network parameters {"actor": ..., "critic": ...}
     train_state.msgpack  (optional) the whole TrainState: parameters, optimizer state, learning rate, games,
                          observations, RNG key, iteration, task state (curriculum stage, self-play buffer,

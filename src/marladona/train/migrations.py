@@ -16,6 +16,8 @@ Versions:
    holds the curriculum's stage state as ``stage`` (absent in the first releases).
 2. ``config.json`` is ``{"format": 2, "config": {...}}``; every field is written. The training state holds
    ``task``: the curriculum's ``stage`` and the ``selfplay`` buffer and switches.
+3. ``env_params`` states the physics: ``contact_model`` (2, the ball's contacts solved together), with
+   ``ball_solver_steps`` and ``wall_solver_mass``. Every earlier run was trained with contact model 1.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -51,6 +53,15 @@ def config_v1_to_v2(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
+def config_v2_to_v3(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 2 to 3: runs of versions 1 and 2 were trained with contact model 1 (the squeezed ball a rigid
+    spacer of ``ball_coupled_mass``), so they keep it and play on the physics they learned."""
+    config = dict(config)
+    if isinstance(config.get("env_params"), dict):
+        config["env_params"] = {**config["env_params"], "contact_model": 1}
+    return config
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -69,9 +80,15 @@ def state_v1_to_v2(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return _fill_missing(state, template)
 
 
-CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2}
+def state_v2_to_v3(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 2 to 3: the training state is unchanged (only the config gained the contact model)."""
+    return state
+
+
+CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
-STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2}
+STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
+                                                                                         2: state_v2_to_v3}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 
