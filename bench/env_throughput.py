@@ -27,7 +27,9 @@ measurements made side by side, and the JSON line reports the median of the roun
 in ``round_ratios``) and the median rates.
 The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_steps_per_s": ...,
 "ratio_vs_vmas": ..., "ours_devices": ..., "ours_one_device_env_steps_per_s": ..., "ratio_one_device_vs_vmas": ...,
-"contact_iterations": ..., "rounds": ..., "round_ratios": [...]}`` (ratio = ours / VMAS).
+"contact_iterations": ..., "rounds": ..., "round_ratios": [...], "contact_model": ..., "compared_contact_model": ...,
+"contact_model_ratio": ...}`` (ratio = ours / VMAS; with ``--compare-contact-model M`` ours is also measured
+with ``EnvParams.contact_model = M`` in every round, and contact_model_ratio = default model / model M).
 
     python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--rounds 3] [--no-vmas]
 """
@@ -59,16 +61,18 @@ shared machine's stalls (one call taking many times longer) do not move."""
 
 
 def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 1,
-                contact_iterations: int | None = None) -> Callable[[float], float]:
+                contact_iterations: int | None = None, contact_model: int | None = None) -> Callable[[float], float]:
     """Compile and warm up SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU devices
     (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver iterations per
-    substep (default: ``EnvConfig``'s). Returns ``measure(seconds)``: env steps per second over about that much
+    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``'). Returns ``measure(seconds)``: env steps per second over about that much
     wall time (median call), continuing the same games; call it as often as needed."""
     config = marladona.EnvConfig(max_team_size=TEAM)
     if contact_iterations is not None:
         config = dataclasses.replace(config, contact_iterations=contact_iterations)
     env = marladona.SoccerEnv(config)
     params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
+    if contact_model is not None:
+        params = params.replace(contact_model=contact_model)
     num_agents = env.num_agents
 
     def rollout(state, key, actions):
@@ -193,6 +197,10 @@ def main() -> None:
     ap.add_argument("--contact-iterations", type=int, default=None,
                     help="contact-solver iterations per substep for ours (default: EnvConfig's, "
                          f"{marladona.EnvConfig().contact_iterations})")
+    ap.add_argument("--compare-contact-model", type=int, default=None, choices=[1, 2],
+                    help=f"also measure ours at batch {JSON_BATCH} with this EnvParams.contact_model, on as many "
+                         "devices, in every round (the JSON's contact_model_ratio: default model / this one, the "
+                         "median of the rounds' ratios)")
     args = ap.parse_args()
     if args.rounds < 1:
         ap.error(f"--rounds must be >= 1, got {args.rounds}")
@@ -213,7 +221,7 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}, "
           f"ours with {contact_iterations} contact iteration(s) per substep")
-    ours, theirs, one, ratios = {}, {}, {}, {}
+    ours, theirs, one, ratios, model_ratios = {}, {}, {}, {}, []
     vmas_missing = args.no_vmas
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
     for batch in args.batches:
@@ -221,6 +229,11 @@ def main() -> None:
         run_all = (ours_runner(batch, args.scan_length, args.warmup, devices, contact_iterations)
                    if devices > 1 and batch % devices == 0 else None)
         rounds = args.rounds if batch == JSON_BATCH else 1
+        run_base = None
+        if args.compare_contact_model is not None and batch == JSON_BATCH:
+            base_devices = devices if run_all is not None else 1
+            run_base = ours_runner(batch, args.scan_length, args.warmup, base_devices, contact_iterations,
+                                   args.compare_contact_model)
         one_r, ours_r, vmas_r = [], [], []
         for rnd in range(rounds):
             tag = f"; round {rnd + 1}/{rounds}" if rounds > 1 else ""
@@ -232,6 +245,11 @@ def main() -> None:
                 ours_r[-1] = run_all(args.seconds)
                 print(f"{'ours':<6} {batch:>6} {ours_r[-1]:>14,.0f} {ours_r[-1] * 2 * TEAM:>15,.0f}   "
                       f"({devices} devices: {ours_r[-1] / one_r[-1]:.2f}x one device{tag})", flush=True)
+            if run_base is not None:
+                base = run_base(args.seconds)
+                model_ratios.append(ours_r[-1] / base)
+                print(f"{'ours':<6} {batch:>6} {base:>14,.0f} {base * 2 * TEAM:>15,.0f}   (contact model "
+                      f"{args.compare_contact_model}: default / it = {model_ratios[-1]:.2f}{tag})", flush=True)
             if vmas_missing:
                 continue
             if args.vmas_in_process:
@@ -266,7 +284,10 @@ def main() -> None:
                       "ratio_one_device_vs_vmas": None if v is None else round(one[b] / v, 2),
                       "contact_iterations": contact_iterations,
                       "rounds": args.rounds if b == JSON_BATCH else 1,
-                      "round_ratios": [round(r, 2) for r in ratios.get(b, [])]}))
+                      "round_ratios": [round(r, 2) for r in ratios.get(b, [])],
+                      "contact_model": marladona.EnvParams().contact_model,
+                      "compared_contact_model": args.compare_contact_model,
+                      "contact_model_ratio": round(statistics.median(model_ratios), 3) if model_ratios else None}))
 
 
 if __name__ == "__main__":

@@ -96,7 +96,7 @@ SCENES = [
     # squirt, which a 2 mm change of the offset gives (docs/fidelity.md): bound 3 % of the longest path.
     Scene("ball_squeeze", duration=3.0, agent_pose=[(-0.6, 0.0, 0.0), (0.6, 0.03, math.pi)],
           agent_vel=[(0.0, 0.0, 0.0)] * 2, agent_cmd=[[(0.0, (0.5, 0.0, 0.0))], [(0.0, (0.4, 0.0, 0.0))]],
-          ball_pos=(0.0, 0.0), bound=0.03),
+          ball_pos=(0.0, 0.0), bound=0.03, yaw_bound=0.1),
     # An agent pushes the ball along the end wall, heading slightly into it (the ball behind the goal line):
     # the ball wedged between the agent and the wall slides along the wall.
     Scene("push_ball_along_wall", duration=1.9, agent_pose=[(2.95, -1.2, math.pi / 2 - 0.35)],

@@ -107,6 +107,10 @@ class EnvParams:
     """Newton steps of the ball's contact solve per solver iteration (contact model 2). One is exact for a ball
     with one contact; a ball squeezed between two bodies or pushed along a wall needs two or three
     (docs/fidelity.md, "Coupled contacts")."""
+    ball_solver_trust: float = 2.0
+    """Trust region of the ball's contact solve (contact model 2): its velocity changes within a solver
+    iteration by at most this many times the fastest normal approach of a body it touches (a safeguard of the
+    Newton steps; a rigid inelastic contact changes it by at most 1 times)."""
     wall_solver_mass: float = 1000.0
     """Mass (kg) the ball's contact solve gives walls and posts, a stiff stand-in for their infinite mass: a ball
     pressed into a wall by an agent gives way at ``agent_mass / wall_solver_mass`` of the agent's speed until the
@@ -256,7 +260,7 @@ class EnvParams:
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
         for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass",
-                     "ball_coupled_mass", "wall_solver_mass", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
+                     "ball_coupled_mass", "wall_solver_mass", "ball_solver_trust", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
                      "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",
                      "ref_half_length", "ref_half_width", "ball_direction_std"):

@@ -364,6 +364,11 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
         lam0 = jnp.concatenate([imp.blam, imp.o_lam])
         mu0 = jnp.concatenate([imp.bmu, imp.o_mu])
         vbx, vby = bvx, bvy
+        # Trust region of the Newton steps: the ball's velocity changes by at most ``ball_solver_trust`` times
+        # the fastest approach of a partner it touches, so that a step into a region where the linearisation
+        # does not hold (two opposite contacts sliding: the ball's own mass across them) cannot shoot it out.
+        rel = (bvx[None] - ux) * nx + (bvy[None] - uy) * ny - target
+        radius = params.ball_solver_trust * jnp.max(jnp.where(act, jnp.abs(rel), 0.0), axis=0) + 1e-6
         for k in range(steps):
             lam_try, lam, mu_try, mu = rows(ux, uy, uw, vbx, vby, lam0, mu0)
             d_lam, d_mu = lam - lam0, mu - mu0
@@ -385,6 +390,9 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
             inv_det = 1.0 / (jxx * jyy - jxy * jyx)
             vbx = vbx - inv_det * (jyy * fx - jxy * fy)
             vby = vby - inv_det * (jxx * fy - jyx * fx)
+            dx, dy = vbx - bvx, vby - bvy
+            shrink = jnp.minimum(1.0, radius * jax.lax.rsqrt(dx * dx + dy * dy + 1e-12))
+            vbx, vby = bvx + shrink * dx, bvy + shrink * dy
         _, lam, _, mu = rows(ux, uy, uw, vbx, vby, lam0, mu0)
         return (vbx, vby, lam[:num_a], mu[:num_a], lam[num_a:], mu[num_a:], lam[:num_a] - imp.blam,
                 mu[:num_a] - imp.bmu)
