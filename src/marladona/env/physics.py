@@ -343,18 +343,22 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
     ny = jnp.concatenate([bny, o_ny])
     act = jnp.concatenate([bpair, o_act])
     target = jnp.concatenate([btarget, o_target])
-    kn = jnp.concatenate([jnp.full((num_a, 1), a_kn), jnp.full((2, 1), ms)])
-    kt = jnp.concatenate([jnp.full((num_a, 1), a_kt), jnp.full((2, 1), ms)])
+    # Effective masses, 0 on inactive rows (whose accumulated impulses stay 0 with them).
+    kn = jnp.where(act, jnp.concatenate([jnp.full((num_a, 1), a_kn), jnp.full((2, 1), ms)]), 0.0)
+    kt = jnp.where(act, jnp.concatenate([jnp.full((num_a, 1), a_kt), jnp.full((2, 1), ms)]), 0.0)
+    kt_per_kn = jnp.concatenate([jnp.full((num_a, 1), a_kt / a_kn), jnp.ones((2, 1))])
+    touch = act & (target > -params.contact_slop / params.dt)
+    nxx, nxy, nyy = nx * nx, nx * ny, ny * ny
     steps = params.ball_solver_steps
 
     def rows(ux, uy, uw, vbx, vby, lam0, mu0):
         rvx = vbx[None] - ux
         rvy = vby[None] - uy
         lam_try = lam0 + kn * (target - (rvx * nx + rvy * ny))
-        lam = jnp.where(act, jnp.maximum(lam_try, 0.0), 0.0)
+        lam = jnp.maximum(lam_try, 0.0)
         mu_try = mu0 - kt * (-rvx * ny + rvy * nx - uw)
         lim = mu_b * lam
-        mu = jnp.where(act, jnp.clip(mu_try, -lim, lim), 0.0)
+        mu = jnp.clip(mu_try, -lim, lim)
         return lam_try, lam, mu_try, mu
 
     def ball_rows(vx, vy, w, bvx, bvy, imp: Impulses):
@@ -374,19 +378,18 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
             d_lam, d_mu = lam - lam0, mu - mu0
             fx = m * (vbx - bvx) - jnp.sum(d_lam * nx - d_mu * ny, axis=0)
             fy = m * (vby - bvy) - jnp.sum(d_lam * ny + d_mu * nx, axis=0)
-            on = act & (lam_try > 0.0)
+            on = lam_try > 0.0
             if k == 0:   # the first step also takes the rows in touch (gap below the slop) as active
-                on = on | (act & (target > -params.contact_slop / params.dt))
-            lim = mu_b * jnp.maximum(lam_try, 0.0)
-            stick = on & (jnp.abs(mu_try) <= lim)
+                on = on | touch
+            stick = jnp.abs(mu_try) <= mu_b * lam
             c_n = jnp.where(on, kn, 0.0)
-            c_t = jnp.where(stick, kt, 0.0)
-            c_s = jnp.where(on & ~stick, jnp.where(mu_try < 0, -mu_b, mu_b) * kn, 0.0)
+            c_t = jnp.where(stick, c_n * kt_per_kn, 0.0)
+            c_s = jnp.where(stick, 0.0, jnp.where(mu_try < 0, -mu_b, mu_b) * c_n)
             # d(-impulse)/dv: normal kn n n^T, sticking friction kt t t^T, sliding friction +-mu kn t n^T
-            jxx = m + jnp.sum(c_n * nx * nx + c_t * ny * ny - c_s * ny * nx, axis=0)
-            jxy = jnp.sum((c_n - c_t) * nx * ny - c_s * ny * ny, axis=0)
-            jyx = jnp.sum((c_n - c_t) * nx * ny + c_s * nx * nx, axis=0)
-            jyy = m + jnp.sum(c_n * ny * ny + c_t * nx * nx + c_s * nx * ny, axis=0)
+            jxx = m + jnp.sum(c_n * nxx + c_t * nyy - c_s * nxy, axis=0)
+            jxy = jnp.sum((c_n - c_t) * nxy - c_s * nyy, axis=0)
+            jyx = jnp.sum((c_n - c_t) * nxy + c_s * nxx, axis=0)
+            jyy = m + jnp.sum(c_n * nyy + c_t * nxx + c_s * nxy, axis=0)
             inv_det = 1.0 / (jxx * jyy - jxy * jyx)
             vbx = vbx - inv_det * (jyy * fx - jxy * fy)
             vby = vby - inv_det * (jxx * fy - jyx * fx)
