@@ -69,7 +69,8 @@ def overlaps(contact_model: int, contact_iterations: int, games: int, steps: int
 def summarise(model: int, k: int, out: dict[str, np.ndarray]) -> dict:
     ball, agents = out["ball"].ravel(), out["agents"].ravel()
     deep = out["ball"] > 0.02
-    return {"contact_model": model, "contact_iterations": k, "finished_games": int(out["done"].sum()), "goals": int(out["goals"].sum()),
+    return {"contact_model": model, "contact_iterations": k, "finished_games": int(out["done"].sum()),
+            "goals": int(out["goals"].sum()),
             "ball_overlap_mean_mm": round(1000 * float(ball.mean()), 2),
             "ball_overlap_p99_mm": round(1000 * float(np.quantile(ball, 0.99)), 1),
             "ball_overlap_p999_mm": round(1000 * float(np.quantile(ball, 0.999)), 1),
@@ -85,8 +86,8 @@ def summarise(model: int, k: int, out: dict[str, np.ndarray]) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--contact-models", type=int, nargs="+", default=[1, 2], choices=[1, 2],
-                    help="EnvParams.contact_model values to compare (1: the squeezed ball a rigid spacer; 2: the ball's "
-                         "contacts solved together, the default)")
+                    help="EnvParams.contact_model values to compare (1: the squeezed ball a rigid spacer; 2: the "
+                         "ball's contacts solved together, the default)")
     ap.add_argument("--iterations", type=int, nargs="+", default=[1], help="contact iterations to compare")
     ap.add_argument("--games", type=int, default=2048, help="parallel games")
     ap.add_argument("--steps", type=int, default=750, help="control steps (0.08 s each)")

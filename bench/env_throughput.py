@@ -64,7 +64,8 @@ def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 
                 contact_iterations: int | None = None, contact_model: int | None = None) -> Callable[[float], float]:
     """Compile and warm up SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU devices
     (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver iterations per
-    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``'). Returns ``measure(seconds)``: env steps per second over about that much
+    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``').
+    Returns ``measure(seconds)``: env steps per second over about that much
     wall time (median call), continuing the same games; call it as often as needed."""
     config = marladona.EnvConfig(max_team_size=TEAM)
     if contact_iterations is not None:

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 import marladona
-from marladona.env import frames
+from marladona import EnvParams
+from marladona.env import frames, physics
 from marladona.env.layout import ACTION_LAYOUT, ACTION_SIZE, LOCAL_SIZE, NEIGHBOUR_STEP_SIZE, layout_table
 from marladona.env.observation import LOCAL_LAYOUT, slice_of
 
@@ -563,6 +564,31 @@ def test_post_and_end_wall_share_a_contact_row_without_losing_a_contact(env3):
     # a wall too close to the posts for the shared row is refused, naming the bound
     with pytest.raises(ValueError, match=r"EnvParams.wall_margin=0.3 is outside the allowed range \[0.349, 10.0\]"):
         params.replace(wall_margin=0.3).validate(env3.config)
+
+
+def _squeezed_ball_top_speed(params: EnvParams, substeps: int = 12) -> float:
+    """The ball's top speed while two agents, facing each other across it, press it between them and slide
+    past it side by side (both contacts sliding the same way)."""
+    col = lambda a: jnp.asarray(a, jnp.float32)[:, None]
+    b = physics.Bodies(x=col([-0.1505, 0.1505]), y=col([0.0, 0.0]), th=col([0.0, np.pi]), vx=col([0.3, -0.3]),
+                       vy=col([0.3, 0.3]), w=col([0.0, 0.0]), bx=jnp.zeros(1), by=jnp.zeros(1), bvx=jnp.zeros(1),
+                       bvy=jnp.zeros(1))
+    z = jnp.zeros((2, 1))
+    cmd = physics.Commands(vx=col([0.35, 0.35]), vy=col([-0.25, 0.25]), w=z, kx=z, ky=z,
+                           ext=jnp.zeros((2, 1), bool), ext_vx=z, ext_vy=z, ext_w=z)
+    geo = physics.Geometry(hl=jnp.array([2.7]), hw=jnp.array([1.8]), ghw=jnp.array([0.48]))
+    top = 0.0
+    for _ in range(substeps):
+        b = physics.substep(b, cmd, jnp.ones((2, 1), bool), jnp.array([0.3]), geo, params, 1)
+        top = max(top, float(jnp.hypot(b.bvx[0], b.bvy[0])))
+    return top
+
+
+def test_ball_between_two_sliding_contacts_is_not_shot_out():
+    """Across two opposite contacts that both slide, the ball's Newton step sees only its own mass; its trust
+    region keeps the ball below the bodies' speeds (without it the ball left at about 3 m/s)."""
+    assert _squeezed_ball_top_speed(EnvParams()) < 0.5
+    assert _squeezed_ball_top_speed(EnvParams(ball_solver_trust=1e6)) > 2.0
 
 
 def test_contact_model_is_validated_and_model_1_still_steps(env3):

@@ -416,7 +416,8 @@ def test_squeezed_ball_stays_outside_the_agents(name):
     scene = next(s for s in SCENES if s.name == name)
     assert max_penetration(scene, *run_ours(scene)) < 0.002
     if name == "ball_squeeze":
-        light = Scene(**{**scene.__dict__, "overrides": {"contact_model": 1, "ball_coupled_mass": EnvParams().ball_mass}})
+        light = Scene(**{**scene.__dict__,
+                         "overrides": {"contact_model": 1, "ball_coupled_mass": EnvParams().ball_mass}})
         assert max_penetration(light, *run_ours(light)) > 0.03
 
 def _old_physics(scene: Scene) -> Scene:

@@ -260,7 +260,8 @@ class EnvParams:
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
         for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass",
-                     "ball_coupled_mass", "wall_solver_mass", "ball_solver_trust", "dt", "max_speed_forward", "max_speed_backward", "max_speed_lateral",
+                     "ball_coupled_mass", "wall_solver_mass", "ball_solver_trust", "dt", "max_speed_forward",
+                     "max_speed_backward", "max_speed_lateral",
                      "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",
                      "ref_half_length", "ref_half_width", "ball_direction_std"):

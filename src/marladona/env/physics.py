@@ -13,7 +13,9 @@ One substep (``dt``):
 3. Contacts: agent-agent, agent-ball, disc-wall and disc-post, solved as rigid contacts on the velocity level
    by projected Jacobi iterations with accumulated impulses: non-penetration (speculative for approaching
    bodies, a Baumgarte bias for residual penetration beyond ``contact_slop``), restitution and Coulomb friction
-   (with the agents' spin). Positions are never teleported.
+   (with the agents' spin). The ball's own rows (agents, its nearest wall and post) are solved together in
+   every iteration, at the ball's own mass (contact model 2, :func:`_exact_ball_rows`), so that a ball squeezed
+   between two bodies moves as the contacts allow together. Positions are never teleported.
 4. Positions and yaw are integrated with the new velocities (semi-implicit Euler).
 """
 
@@ -223,7 +225,9 @@ def _row_update(lam, mu, act, vn, vt, target, kn, kt, friction):
 
 def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvParams,
                     iterations: int) -> Bodies:
-    """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities.
+    """Projected Jacobi iterations over all contacts; returns bodies with contact-corrected velocities. The
+    ball's rows are solved together in each iteration (:func:`_exact_ball_rows`; contact model 1:
+    :func:`_spacer_ball_rows`).
 
     Contacts come in four blocks, each with its own layout: agent-agent pairs (once per unordered pair,
     ``[P, B]``, gathered by static indices and scattered back by an incidence product), agent-ball pairs (row k
@@ -232,7 +236,6 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     wall and its nearest goal post or end wall (:func:`_static_contacts`). Normals of pairs point from the first
     body to the second (agent -> ball), of static contacts from the obstacle into the disc."""
     num_a, batch = b.x.shape
-    dt = params.dt
     ra, rb = params.agent_radius, params.ball_radius
     inv_ma = 1.0 / params.agent_mass
     inv_ia = 1.0 / params.agent_inertia
@@ -272,7 +275,7 @@ def _solve_contacts(b: Bodies, active: jax.Array, geo: Geometry, params: EnvPara
     o_act = o_sep < SPECULATIVE_MARGIN
     o_target = _normal_target(o_sep, o_vn0, params.restitution_static, params)
 
-    mu_aa, mu_b, mu_s = params.friction_agent_agent, params.friction_ball, params.friction_static
+    mu_aa, mu_s = params.friction_agent_agent, params.friction_static
     kn, kt = 1.0 / (2.0 * inv_ma), 1.0 / (2.0 * inv_ma + 2.0 * r2i)
     s_kn, s_kt = params.agent_mass, 1.0 / (inv_ma + r2i)
     if params.contact_model == 1:
