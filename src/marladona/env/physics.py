@@ -350,6 +350,7 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
     kn = jnp.where(act, jnp.concatenate([jnp.full((num_a, 1), a_kn), jnp.full((2, 1), ms)]), 0.0)
     kt = jnp.where(act, jnp.concatenate([jnp.full((num_a, 1), a_kt), jnp.full((2, 1), ms)]), 0.0)
     kt_per_kn = jnp.concatenate([jnp.full((num_a, 1), a_kt / a_kn), jnp.ones((2, 1))])
+    inv_kn = jnp.concatenate([jnp.full((num_a, 1), 1.0 / a_kn), jnp.full((2, 1), 1.0 / ms)])
     touch = act & (target > -params.contact_slop / params.dt)
     nxx, nxy, nyy = nx * nx, nx * ny, ny * ny
     steps = params.ball_solver_steps
@@ -374,10 +375,11 @@ def _exact_ball_rows(bpair, bnx, bny, btarget, o_act, o_nx, o_ny, o_target, para
         # Trust region of the Newton steps: the ball's velocity changes by at most ``ball_solver_trust`` times
         # the fastest approach of a partner it touches, so that a step into a region where the linearisation
         # does not hold (two opposite contacts sliding: the ball's own mass across them) cannot shoot it out.
-        rel = (bvx[None] - ux) * nx + (bvy[None] - uy) * ny - target
-        radius = params.ball_solver_trust * jnp.max(jnp.where(act, jnp.abs(rel), 0.0), axis=0) + 1e-6
+        radius = None
         for k in range(steps):
             lam_try, lam, mu_try, mu = rows(ux, uy, uw, vbx, vby, lam0, mu0)
+            if k == 0:   # |target - v_n| of every active row at the start: lam_try / kn there
+                radius = params.ball_solver_trust * jnp.max(jnp.abs(lam_try - lam0) * inv_kn, axis=0) + 1e-6
             d_lam, d_mu = lam - lam0, mu - mu0
             fx = m * (vbx - bvx) - jnp.sum(d_lam * nx - d_mu * ny, axis=0)
             fy = m * (vby - bvy) - jnp.sum(d_lam * ny + d_mu * nx, axis=0)
