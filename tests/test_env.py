@@ -600,6 +600,8 @@ def test_contact_model_is_validated_and_model_1_still_steps(env3):
         params.replace(contact_model=3).validate(env3.config)
     with pytest.raises(ValueError, match=r"EnvParams.ball_solver_steps=0 is outside the allowed range \[1, 8\]"):
         params.replace(ball_solver_steps=0).validate(env3.config)
+    with pytest.raises(ValueError, match=r"EnvParams.wall_solver_mass=0.0 is outside the allowed range"):
+        params.replace(wall_solver_mass=0.0).validate(env3.config)
     old = params.replace(contact_model=1)
     state, _ = env3.reset(keys(2), old)
     state, *_ = env3.step(keys(2, 1), state, jnp.ones((2, env3.num_agents, 5)), old)

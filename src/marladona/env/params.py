@@ -260,7 +260,7 @@ class EnvParams:
         check_int("EnvParams.field_level_max", self.field_level_max, self.field_level_min, self.num_levels - 1)
         check_range("EnvParams.field_top_stay", self.field_top_stay, 0.0, 1.0)
         for name in ("agent_radius", "agent_mass", "agent_inertia", "ball_radius", "ball_mass",
-                     "ball_coupled_mass", "wall_solver_mass", "ball_solver_trust", "dt", "max_speed_forward",
+                     "ball_coupled_mass", "ball_solver_trust", "dt", "max_speed_forward",
                      "max_speed_backward", "max_speed_lateral",
                      "max_yaw_rate",
                      "episode_length_s", "ownership_radius", "kick_radius", "kick_half_width", "post_radius",
@@ -273,6 +273,8 @@ class EnvParams:
                      "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
         check_int("EnvParams.contact_model", self.contact_model, 1, 2)
+        # a stand-in for an infinite mass: no lighter than the agents it stops (its inverse enters the solve)
+        check_range("EnvParams.wall_solver_mass", self.wall_solver_mass, self.agent_mass, None)
         check_int("EnvParams.ball_solver_steps", self.ball_solver_steps, 1, 8)
         for name in ("restitution_agent_agent", "restitution_agent_ball", "restitution_static", "contact_erp"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, 1.0)
