@@ -118,15 +118,28 @@ def main() -> None:
                          "TrainConfig.static_share in stage 0, StageConfig.static_share after it)")
     ap.add_argument("--num-epochs", type=int, default=TrainConfig().ppo.num_epochs,
                     help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
+    ap.add_argument("--learning-rate", type=float, default=TrainConfig().ppo.learning_rate,
+                    help="initial learning rate (PPOConfig.learning_rate; the adaptive schedule moves it)")
+    ap.add_argument("--entropy-coef", type=float, default=TrainConfig().ppo.entropy_coef,
+                    help="weight of the entropy bonus (PPOConfig.entropy_coef)")
     ap.add_argument("--team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
                     default=(TrainConfig().env_params.team_size_min, TrainConfig().env_params.team_size_max),
                     help="range of the players per team drawn for the training games (EnvParams.team_size_min/max; "
                          "the evaluation always plays 3v3)")
     ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
                     help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
-    ap.add_argument("--initial-levels", choices=("default", "drawn"), default="default",
+    ap.add_argument("--init-from", default=None, metavar="CHECKPOINT",
+                    help="start from this checkpoint's parameters instead of drawn ones (TrainConfig.init_from): "
+                         "the time to fine-tune it")
+    ap.add_argument("--initial-stage", type=int, default=0,
+                    help="curriculum stage the run starts in (TrainConfig.initial_stage)")
+    ap.add_argument("--initial-levels", choices=("default", "drawn", "top"), default="default",
                     help="first field and ball-spawn levels of the games: TrainConfig.initial_field_level / "
-                         "initial_ball_level, or drawn per game from the params' ranges")
+                         "initial_ball_level, drawn per game from the params' ranges, or the top levels (the full "
+                         "field, the ball at the centre)")
+    ap.add_argument("--keep-dense", action="store_true",
+                    help="keep the dense rewards when the self-play trigger first fires "
+                         "(SelfPlayConfig.remove_dense false)")
     ap.add_argument("--trigger-win-rate", type=float, default=TrainConfig().stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
@@ -156,16 +169,20 @@ def main() -> None:
     if args.static_share is not None:
         static_share = args.static_share
         stage_config = dataclasses.replace(stage_config, static_share=(args.static_share,) * stage_config.num_stages)
-    levels = ((TrainConfig().initial_field_level, TrainConfig().initial_ball_level) if initial == "default"
-              else (None, None))
+    env_params = TrainConfig().env_params
+    levels = {"default": (TrainConfig().initial_field_level, TrainConfig().initial_ball_level),
+              "drawn": (None, None), "top": (env_params.field_level_max, env_params.ball_level_max)}[initial]
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
-                         static_share=static_share, devices=args.devices,
+                         static_share=static_share, devices=args.devices, init_from=args.init_from,
+                         initial_stage=args.initial_stage,
                          initial_field_level=levels[0], initial_ball_level=levels[1],
-                         ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs),
+                         ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs,
+                                                 learning_rate=args.learning_rate, entropy_coef=args.entropy_coef),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1]),
                          stages=stage_config,
+                         selfplay=dataclasses.replace(TrainConfig().selfplay, remove_dense=not args.keep_dense),
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

@@ -98,14 +98,14 @@ def test_unknown_formats_are_refused_by_name(tmp_path):
 
 
 def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
-    """Migrations leave a current config alone; the shipped checkpoint (format 1) was trained with this
-    release's defaults but for the contact model (1, the physics before) and loads as such."""
+    """Migrations leave a current config alone; the shipped contact-model-1 checkpoint (format 1) was trained
+    with this release's defaults but for the contact model (1, the physics before) and loads as such."""
     data = config_to_dict(TrainConfig())
     model_1 = TrainConfig().env_params.replace(contact_model=1)
     assert migrations.config_from_saved(data, migrations.FORMAT_VERSION) == TrainConfig()
     assert migrations.config_from_saved(data, 1) == dataclasses.replace(TrainConfig(), env_params=model_1)
-    assert ckpt_lib.read_meta(ROOT / "pretrained" / "3v3")["format"] == 1
-    _, shipped = marladona.load_checkpoint(ROOT / "pretrained" / "3v3")
+    assert ckpt_lib.read_meta(ROOT / "pretrained" / "3v3-cm1")["format"] == 1
+    _, shipped = marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1")
     default = TrainConfig()
     assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
         default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
@@ -113,12 +113,20 @@ def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
 
 
 def test_format2_configs_keep_contact_model_1_and_the_current_format_states_its_model():
-    """Configs of format 2 were trained on contact model 1 and load it (the shipped ``pretrained/3v3`` among
-    them); a config written now states contact model 2 and reads back as it was written."""
+    """Configs of format 2 were trained on contact model 1 and load it (the shipped ``pretrained/3v3-cm1``
+    among them); a config written now states contact model 2 and reads back as it was written."""
     fresh = config_to_dict(TrainConfig())
     assert fresh["env_params"]["contact_model"] == 2
     assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).env_params.contact_model == 2
     old = {**fresh, "env_params": {k: v for k, v in fresh["env_params"].items()
                                    if k not in ("contact_model", "ball_solver_steps", "wall_solver_mass")}}
     assert migrations.config_from_saved(old, 2).env_params.contact_model == 1
-    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.env_params.contact_model == 1
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1").config.env_params.contact_model == 1
+
+
+def test_format3_configs_started_from_drawn_parameters_in_stage_0():
+    fresh = config_to_dict(dataclasses.replace(TrainConfig(), init_from="somewhere", initial_stage=2))
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).init_from == "somewhere"
+    old = {k: v for k, v in fresh.items() if k not in ("init_from", "initial_stage")}
+    loaded = migrations.config_from_saved(old, 3)
+    assert (loaded.init_from, loaded.initial_stage) == (None, 0)

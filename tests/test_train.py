@@ -185,6 +185,37 @@ def test_initial_levels_start_every_game_there_and_are_validated():
         dataclasses.replace(TINY, initial_ball_level=-1)
 
 
+def test_init_from_starts_a_run_from_a_checkpoints_parameters(runs, tmp_path):
+    from marladona.train.runner import Trainer
+
+    root, straight, _ = runs
+    source = ckpt_lib.load_checkpoint(root / "straight")
+    tuned = dataclasses.replace(TINY, init_from=str(root / "straight"), initial_stage=1, iterations=1,
+                                run_dir=str(tmp_path / "tuned"))
+    trainer = Trainer(tuned)
+    state = trainer.init_state(trainer.initial_params())
+    assert _leaves_equal(state.params, source.params)  # the checkpoint's actor and critic, not drawn ones
+    assert not _leaves_equal(state.params, Trainer(TINY).init_state().params)
+    assert all(not np.any(np.asarray(x)) for x in jax.tree.leaves(state.opt_state))  # a fresh Adam
+    assert int(state.task.stage.stage) == 1 and int(state.task.selfplay.count) == 0
+    # The run trains from there, records where it started, and a resume keeps its own parameters.
+    final, run_dir = train(tuned)
+    saved = json.loads((run_dir / "config.json").read_text())["config"]
+    assert (saved["init_from"], saved["initial_stage"]) == (str(root / "straight"), 1)
+    assert not _leaves_equal(final.params, source.params)
+    resumed, _ = train(dataclasses.replace(tuned, resume=str(run_dir), iterations=2))
+    assert int(resumed.iteration) == 2 and int(resumed.task.stage.stage) >= 1
+    # A different network or observation layout is refused, naming what differs.
+    wide = dataclasses.replace(tuned, network=dataclasses.replace(TINY.network, mlp_hidden=(64, 64)))
+    with pytest.raises(ValueError, match=r"init_from=.*network.mlp_hidden=\(128, 128, 128\) there"):
+        Trainer(wide).initial_params()
+    short = dataclasses.replace(tuned, env=dataclasses.replace(TINY.env, history=1))
+    with pytest.raises(ValueError, match=r"init_from=.*parameter \['actor'\].* has shape .* there and .* in this run"):
+        Trainer(short).initial_params()
+    with pytest.raises(ValueError, match=r"TrainConfig.initial_stage=2 is outside the allowed range \[0, 1\]"):
+        dataclasses.replace(TINY, initial_stage=2)
+
+
 def test_static_share_stills_the_first_games_only():
     env = marladona.SoccerEnv(EnvConfig(max_team_size=2))
     params = env.default_params

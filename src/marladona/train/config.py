@@ -211,6 +211,11 @@ class TrainConfig:
     """Continue the run in this directory exactly where its latest checkpoint stopped. Its saved config is used;
     only checkpoint_every, iterations, keep_checkpoints and progress may be given other values (other given
     values must equal the run's)."""
+    init_from: str | None = None
+    """Checkpoint (or run) directory whose policy parameters (actor and critic) start a fresh run instead of
+    drawn ones: fine-tuning, e.g. on other physics or with another recipe. Its network and observation shapes
+    must equal this run's; the optimiser, curricula and self-play buffer start fresh. A resume ignores it (the
+    run's checkpoint holds the parameters)."""
     iterations: int = 1000
     """Total training iterations (one rollout of ppo.num_steps per game, then the PPO update)."""
     seed: int = 0
@@ -240,6 +245,9 @@ class TrainConfig:
     """Ball-spawn level of every game's first reset (None: drawn uniformly in ``[env_params.ball_level_min,
     ball_level_max]``). Default 10, the centre: against a standing red team the ball is nearest its goal there
     (the low levels, deep in blue's half, help blue win the ball from an active red team)."""
+    initial_stage: int = 0
+    """Curriculum stage (``stages``) a fresh run starts in, 0 to ``stages.num_stages``: a fine-tuned run
+    (``init_from``) that already beats standing teams may start in a later one."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many iterations (and always after the last one)."""
     keep_checkpoints: int = 5
@@ -275,6 +283,7 @@ class TrainConfig:
         if self.initial_ball_level is not None:
             check_int("TrainConfig.initial_ball_level", self.initial_ball_level, 0,
                       len(self.env_params.ball_spawn) - 1)
+        check_int("TrainConfig.initial_stage", self.initial_stage, 0, self.stages.num_stages)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
         from marladona.train.adversary import ADVERSARIES

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from marladona.config import check_int
 from marladona.train.config import StageConfig
 
 
@@ -40,10 +41,11 @@ class StageState:
     """Finished training games of the same iterations, float32 ``[window]``."""
 
 
-def init_stage_state(config: StageConfig) -> StageState:
-    """Stage 0, nothing played."""
+def init_stage_state(config: StageConfig, stage: int = 0) -> StageState:
+    """``stage`` (0 to ``config.num_stages``), nothing played."""
+    check_int("initial_stage", stage, 0, config.num_stages)
     zeros = jnp.zeros((config.window,), jnp.float32)
-    return StageState(stage=jnp.asarray(0, jnp.int32), iterations=jnp.asarray(0, jnp.int32), wins=zeros,
+    return StageState(stage=jnp.asarray(stage, jnp.int32), iterations=jnp.asarray(0, jnp.int32), wins=zeros,
                       games=zeros)
 
 

@@ -18,6 +18,8 @@ Versions:
    ``task``: the curriculum's ``stage`` and the ``selfplay`` buffer and switches.
 3. ``env_params`` states the physics: ``contact_model`` (2, the ball's contacts solved together), with
    ``ball_solver_steps`` and ``wall_solver_mass``. Every earlier run was trained with contact model 1.
+4. The config says how a fresh run starts: ``init_from`` (a checkpoint's parameters, or none) and
+   ``initial_stage``. Every earlier run started from drawn parameters in stage 0.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 3
+FORMAT_VERSION = 4
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -62,6 +64,11 @@ def config_v2_to_v3(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
+def config_v3_to_v4(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 3 to 4: runs of versions 1 to 3 started from drawn parameters in curriculum stage 0."""
+    return {"init_from": None, "initial_stage": 0, **config}
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -85,10 +92,17 @@ def state_v2_to_v3(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return state
 
 
-CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3}
+def state_v3_to_v4(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 3 to 4: the training state is unchanged (only the config gained how a run starts)."""
+    return state
+
+
+CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
+                                                                          3: config_v3_to_v4}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
-                                                                                         2: state_v2_to_v3}
+                                                                                         2: state_v2_to_v3,
+                                                                                         3: state_v3_to_v4}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 

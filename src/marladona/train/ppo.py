@@ -151,8 +151,7 @@ def rollout(key_rollout: jax.Array, params: Params, task_state: Any, env_state: 
 
     def step(carry, key_step):
         task_state, env_state, obs = carry
-        key_action, key_adversary, key_env = jax.random.split(key_step, 3)
-        key_task = jax.random.fold_in(key_step, 1)
+        key_action, key_adversary, key_env, key_task = jax.random.split(key_step, 4)
         actor_obs = blue_slots(obs.actor, num_blue)
         critic_obs = blue_slots(obs.critic, num_blue)
         dist = network.distribution(params, actor_obs)
@@ -413,12 +412,14 @@ def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | Non
 # ---------------------------------------------------------------------------------------------------------
 # The training epoch
 def init_train_state(key_run: jax.Array, env: Any, env_params: Any, network: ActorCritic, config: PPOConfig,
-                     num_envs: int, task: Any, reset_kwargs: dict[str, Any] | None = None) -> TrainState:
-    """Fresh parameters, optimizer state, task state and ``num_envs`` games (``env.reset(keys, env_params,
-    **reset_kwargs)``), all drawn from ``key_run``."""
+                     num_envs: int, task: Any, reset_kwargs: dict[str, Any] | None = None,
+                     params: Any = None) -> TrainState:
+    """Fresh parameters (or the given ``params``), optimizer state, task state and ``num_envs`` games
+    (``env.reset(keys, env_params, **reset_kwargs)``), all drawn from ``key_run``."""
     key_init, key_reset, key_next = jax.random.split(key_run, 3)
     env_state, obs = env.reset(jax.random.split(key_reset, num_envs), env_params, **(reset_kwargs or {}))
-    params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
+    if params is None:
+        params = network.init(key_init, blue_slots(obs.actor, env.num_agents // 2))
     return TrainState(params=params, opt_state=make_optimizer(config).init(params),
                       learning_rate=jnp.asarray(config.learning_rate, jnp.float32), env_state=env_state, obs=obs,
                       key=key_next, iteration=jnp.asarray(0, jnp.int32), task=task.init_state(params, num_envs))

@@ -142,13 +142,14 @@ class Trainer:
         self.env_params = config.env_params
         self.network = ActorCritic(config.network)
         self.task = SoccerTask(get_adversary(config.adversary), config.stages, config.static_share, config.selfplay,
-                               self.network)
+                               self.network, config.initial_stage)
         self.devices = resolve_devices(config).devices
         self.train_epoch = ppo.make_train_epoch(self.env, self.network, self.task, config.ppo,
                                                 config.minibatch_sizes, self.devices)
 
-    def init_state(self) -> ppo.TrainState:
-        """The run's initial state, drawn from ``config.seed``."""
+    def init_state(self, policy: Any = None) -> ppo.TrainState:
+        """The run's initial state, drawn from ``config.seed`` (``policy``: the parameters to start from instead
+        of drawn ones, e.g. :meth:`initial_params`)."""
         config, params = self.config, self.env_params
 
         def level(value, lo, hi):
@@ -158,7 +159,29 @@ class Trainer:
             "field_level": level(config.initial_field_level, params.field_level_min, params.field_level_max),
             "ball_level": level(config.initial_ball_level, params.ball_level_min, params.ball_level_max)}
         return ppo.init_train_state(jax.random.PRNGKey(config.seed), self.env, params, self.network, config.ppo,
-                                    config.num_envs, self.task, reset_kwargs)
+                                    config.num_envs, self.task, reset_kwargs, policy)
+
+    def initial_params(self) -> Any:
+        """The parameters of ``config.init_from`` (``None`` without it), checked against this run's network:
+        a ``ValueError`` names the first parameter whose shape differs (or the network field)."""
+        if self.config.init_from is None:
+            return None
+        ckpt = ckpt_lib.load_checkpoint(self.config.init_from)
+        where = f"TrainConfig.init_from={self.config.init_from!r}"
+        if ckpt.config.network != self.config.network:
+            path, mine, theirs = _first_difference("network", self.config.network, ckpt.config.network)
+            raise ValueError(f"{where}: {path}={theirs!r} there, {mine!r} in this run; the networks must be equal")
+        fresh = jax.eval_shape(lambda: self.init_state().params)
+        flat_fresh = dict(jax.tree_util.tree_flatten_with_path(fresh)[0])
+        flat_given = dict(jax.tree_util.tree_flatten_with_path(ckpt.params)[0])
+        for path in sorted(set(flat_fresh) | set(flat_given), key=str):
+            a, b = flat_fresh.get(path), flat_given.get(path)
+            if a is None or b is None or tuple(a.shape) != tuple(b.shape):
+                name = jax.tree_util.keystr(path)
+                raise ValueError(f"{where}: parameter {name} has shape {None if b is None else tuple(b.shape)} "
+                                 f"there and {None if a is None else tuple(a.shape)} in this run (observation "
+                                 "shapes: env.history, env.num_neighbours must match)")
+        return jax.tree.map(lambda ref, x: jnp.asarray(x, ref.dtype), fresh, ckpt.params)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""
@@ -277,7 +300,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
         state, start = ckpt_lib.load_train_state(run_dir, trainer.state_template())
         _truncate_metrics(run_dir / "metrics.jsonl", start)
     else:
-        state, start = trainer.init_state(), 0
+        state, start = trainer.init_state(trainer.initial_params()), 0
     ckpt_lib.atomic_write_json(run_dir / "config.json", migrations.config_record(config_to_dict(config)))
     info = git_info()
     ckpt_lib.atomic_write_json(run_dir / "git.json", {"commit": info["commit"], "dirty": info["dirty"]})

@@ -83,6 +83,8 @@ class SoccerTask:
     """The self-play buffer and its trigger (also the removal of the dense rewards)."""
     network: Any = None
     """The trainee's network (:class:`~marladona.policy.gee.ActorCritic`), which the buffer's entries run."""
+    initial_stage: int = 0
+    """Curriculum stage a fresh run starts in (0 to ``stages.num_stages``)."""
 
     @property
     def tracking(self) -> bool:
@@ -104,7 +106,7 @@ class SoccerTask:
 
     def init_state(self, params: Any, num_games: int) -> SoccerTaskState:
         actor = {} if params is None else params["actor"]
-        return SoccerTaskState(stage=curriculum.init_stage_state(self.stages),
+        return SoccerTaskState(stage=curriculum.init_stage_state(self.stages, self.initial_stage),
                                selfplay=selfplay.init_selfplay_state(self.selfplay, actor, num_games))
 
     def env_params(self, state: SoccerTaskState, env_params: Any) -> Any:
