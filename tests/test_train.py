@@ -198,7 +198,7 @@ def test_init_from_starts_a_run_from_a_checkpoints_parameters(runs, tmp_path):
     assert not _leaves_equal(state.params, Trainer(TINY).init_state().params)
     assert all(not np.any(np.asarray(x)) for x in jax.tree.leaves(state.opt_state))  # a fresh Adam
     assert int(state.task.stage.stage) == 1 and int(state.task.selfplay.count) == 0
-    # The run trains from there, records where it started, and a resume keeps its own parameters.
+    # The run trains from there, records where it started, and resumes from its own checkpoint.
     final, run_dir = train(tuned)
     saved = json.loads((run_dir / "config.json").read_text())["config"]
     assert (saved["init_from"], saved["initial_stage"]) == (str(root / "straight"), 1)
@@ -210,10 +210,25 @@ def test_init_from_starts_a_run_from_a_checkpoints_parameters(runs, tmp_path):
     with pytest.raises(ValueError, match=r"init_from=.*network.mlp_hidden=\(128, 128, 128\) there"):
         Trainer(wide).initial_params()
     short = dataclasses.replace(tuned, env=dataclasses.replace(TINY.env, history=1))
-    with pytest.raises(ValueError, match=r"init_from=.*parameter \['actor'\].* has shape .* there and .* in this run"):
+    with pytest.raises(ValueError,
+                       match=r"init_from=.*must match; parameter \['actor'\].* is \(.*\) there, \(.*\) in this run"):
         Trainer(short).initial_params()
     with pytest.raises(ValueError, match=r"TrainConfig.initial_stage=2 is outside the allowed range \[0, 1\]"):
         dataclasses.replace(TINY, initial_stage=2)
+
+
+def test_check_like_names_the_first_leaf_that_differs():
+    t = {"a": np.zeros((2,), np.float32), "b": np.zeros((3,), np.int32)}
+    ckpt_lib.check_like(t, dict(t), "state:")
+    with pytest.raises(ValueError, match=r"state: \['a'\] is \(4,\) float32 there, \(2,\) float32 in this run"):
+        ckpt_lib.check_like(t, {**t, "a": np.zeros((4,), np.float32)}, "state:")
+    with pytest.raises(ValueError, match=r"\['b'\] is \(3,\) float32 there, \(3,\) int32 in this run"):
+        ckpt_lib.check_like(t, {**t, "b": np.zeros((3,), np.float32)}, "state:")
+    ckpt_lib.check_like(t, {**t, "b": np.zeros((3,), np.float32)}, "state:", dtypes=False)
+    with pytest.raises(ValueError, match=r"\['b'\] is absent there, \(3,\) int32 in this run"):
+        ckpt_lib.check_like(t, {"a": t["a"]}, "state:")
+    with pytest.raises(ValueError, match=r"\['c'\] is \(1,\) float32 there, absent in this run"):
+        ckpt_lib.check_like(t, {**t, "c": np.zeros((1,), np.float32)}, "state:")
 
 
 def test_static_share_stills_the_first_games_only():

@@ -184,8 +184,18 @@ def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
     if isinstance(saved, dict):
         saved = migrations.upgrade_state(saved, meta["format"], serialization.to_state_dict(host_template))
     state = serialization.from_state_dict(host_template, saved)
-    for want, got in zip(jax.tree.leaves(host_template), jax.tree.leaves(state), strict=True):
-        if np.shape(want) != np.shape(got) or np.asarray(got).dtype != want.dtype:
-            raise ValueError(f"{ckpt / _STATE} does not match this configuration (array {np.shape(got)} "
-                             f"{np.asarray(got).dtype} where {want.shape} {want.dtype} is expected)")
+    check_like(host_template, state, f"{ckpt / _STATE} does not match this configuration:")
     return jax.tree.map(jax.numpy.asarray, state), int(meta["iteration"])
+
+
+def check_like(template: Any, tree: Any, where: str, *, dtypes: bool = True) -> None:
+    """A ``ValueError`` starting with ``where`` unless ``tree`` has the leaves of ``template`` (by key path) with
+    their shapes (and dtypes): it names the first leaf that is missing, extra or different."""
+    want = dict(jax.tree_util.tree_flatten_with_path(template)[0])
+    got = dict(jax.tree_util.tree_flatten_with_path(tree)[0])
+    describe = lambda x: "absent" if x is None else f"{np.shape(x)} {np.asarray(x).dtype if dtypes else ''}".strip()
+    for path in sorted(set(want) | set(got), key=str):
+        a, b = want.get(path), got.get(path)
+        if a is None or b is None or np.shape(a) != np.shape(b) or dtypes and np.asarray(b).dtype != a.dtype:
+            raise ValueError(f"{where} {jax.tree_util.keystr(path)} is {describe(b)} there, {describe(a)} "
+                             "in this run")

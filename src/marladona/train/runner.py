@@ -172,15 +172,8 @@ class Trainer:
             path, mine, theirs = _first_difference("network", self.config.network, ckpt.config.network)
             raise ValueError(f"{where}: {path}={theirs!r} there, {mine!r} in this run; the networks must be equal")
         fresh = jax.eval_shape(lambda: self.init_state().params)
-        flat_fresh = dict(jax.tree_util.tree_flatten_with_path(fresh)[0])
-        flat_given = dict(jax.tree_util.tree_flatten_with_path(ckpt.params)[0])
-        for path in sorted(set(flat_fresh) | set(flat_given), key=str):
-            a, b = flat_fresh.get(path), flat_given.get(path)
-            if a is None or b is None or tuple(a.shape) != tuple(b.shape):
-                name = jax.tree_util.keystr(path)
-                raise ValueError(f"{where}: parameter {name} has shape {None if b is None else tuple(b.shape)} "
-                                 f"there and {None if a is None else tuple(a.shape)} in this run (observation "
-                                 "shapes: env.history, env.num_neighbours must match)")
+        ckpt_lib.check_like(fresh, ckpt.params, f"{where}: the observation shapes (env.history, "
+                            "env.num_neighbours) must match; parameter", dtypes=False)
         return jax.tree.map(lambda ref, x: jnp.asarray(x, ref.dtype), fresh, ckpt.params)
 
     def state_template(self) -> Any:
