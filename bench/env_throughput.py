@@ -28,8 +28,10 @@ in ``round_ratios``) and the median rates.
 The last line is JSON: ``{"batch": 4096, "ours_env_steps_per_s": ..., "vmas_env_steps_per_s": ...,
 "ratio_vs_vmas": ..., "ours_devices": ..., "ours_one_device_env_steps_per_s": ..., "ratio_one_device_vs_vmas": ...,
 "contact_iterations": ..., "rounds": ..., "round_ratios": [...], "contact_model": ..., "compared_contact_model": ...,
-"contact_model_ratio": ...}`` (ratio = ours / VMAS; with ``--compare-contact-model M`` ours is also measured
-with ``EnvParams.contact_model = M`` in every round, and contact_model_ratio = default model / model M).
+"contact_model_ratio": ..., "compared_params": ..., "params_ratio": ...}`` (ratio = ours / VMAS; with
+``--compare-contact-model M`` ours is also measured with ``EnvParams.contact_model = M`` in every round, and
+contact_model_ratio = default model / model M; ``--compare-params NAME=VALUE ...`` does the same for any
+``EnvParams`` values, params_ratio = defaults / those).
 
     python bench/env_throughput.py [--batches 1 256 4096 16384] [--seconds 3] [--rounds 3] [--no-vmas]
 """
@@ -61,10 +63,12 @@ shared machine's stalls (one call taking many times longer) do not move."""
 
 
 def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 1,
-                contact_iterations: int | None = None, contact_model: int | None = None) -> Callable[[float], float]:
+                contact_iterations: int | None = None, contact_model: int | None = None,
+                overrides: dict | None = None) -> Callable[[float], float]:
     """Compile and warm up SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU devices
     (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver iterations per
-    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``').
+    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``'), and
+    the other ``EnvParams`` fields in ``overrides``.
     Returns ``measure(seconds)``: env steps per second over about that much
     wall time (median call), continuing the same games; call it as often as needed."""
     config = marladona.EnvConfig(max_team_size=TEAM)
@@ -74,6 +78,8 @@ def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 
     params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
     if contact_model is not None:
         params = params.replace(contact_model=contact_model)
+    if overrides:
+        params = params.replace(**overrides)
     num_agents = env.num_agents
 
     def rollout(state, key, actions):
@@ -202,7 +208,12 @@ def main() -> None:
                     help=f"also measure ours at batch {JSON_BATCH} with this EnvParams.contact_model, on as many "
                          "devices, in every round (the JSON's contact_model_ratio: default model / this one, the "
                          "median of the rounds' ratios)")
+    ap.add_argument("--compare-params", nargs="+", default=None, metavar="NAME=VALUE",
+                    help=f"also measure ours at batch {JSON_BATCH} with these EnvParams values (e.g. "
+                         "out_respawn_clear=False), on as many devices, in every round (the JSON's params_ratio: "
+                         "defaults / these, the median of the rounds' ratios)")
     args = ap.parse_args()
+    overrides = _parse_overrides(ap, args.compare_params)
     if args.rounds < 1:
         ap.error(f"--rounds must be >= 1, got {args.rounds}")
     if args.vmas_worker is not None:
@@ -222,7 +233,7 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}, "
           f"ours with {contact_iterations} contact iteration(s) per substep")
-    ours, theirs, one, ratios, model_ratios = {}, {}, {}, {}, []
+    ours, theirs, one, ratios, model_ratios, param_ratios = {}, {}, {}, {}, [], []
     vmas_missing = args.no_vmas
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
     for batch in args.batches:
@@ -235,6 +246,10 @@ def main() -> None:
             base_devices = devices if run_all is not None else 1
             run_base = ours_runner(batch, args.scan_length, args.warmup, base_devices, contact_iterations,
                                    args.compare_contact_model)
+        run_params = None
+        if overrides and batch == JSON_BATCH:
+            run_params = ours_runner(batch, args.scan_length, args.warmup, devices if run_all is not None else 1,
+                                     contact_iterations, overrides=overrides)
         one_r, ours_r, vmas_r = [], [], []
         for rnd in range(rounds):
             tag = f"; round {rnd + 1}/{rounds}" if rounds > 1 else ""
@@ -251,6 +266,11 @@ def main() -> None:
                 model_ratios.append(ours_r[-1] / base)
                 print(f"{'ours':<6} {batch:>6} {base:>14,.0f} {base * 2 * TEAM:>15,.0f}   (contact model "
                       f"{args.compare_contact_model}: default / it = {model_ratios[-1]:.2f}{tag})", flush=True)
+            if run_params is not None:
+                other = run_params(args.seconds)
+                param_ratios.append(ours_r[-1] / other)
+                print(f"{'ours':<6} {batch:>6} {other:>14,.0f} {other * 2 * TEAM:>15,.0f}   "
+                      f"({' '.join(args.compare_params)}: defaults / these = {param_ratios[-1]:.3f}{tag})", flush=True)
             if vmas_missing:
                 continue
             if args.vmas_in_process:
@@ -288,7 +308,33 @@ def main() -> None:
                       "round_ratios": [round(r, 2) for r in ratios.get(b, [])],
                       "contact_model": marladona.EnvParams().contact_model,
                       "compared_contact_model": args.compare_contact_model,
-                      "contact_model_ratio": round(statistics.median(model_ratios), 3) if model_ratios else None}))
+                      "contact_model_ratio": round(statistics.median(model_ratios), 3) if model_ratios else None,
+                      "compared_params": {k: v for k, v in overrides.items()} if overrides else None,
+                      "params_ratio": round(statistics.median(param_ratios), 3) if param_ratios else None}))
+
+
+def _parse_overrides(ap: argparse.ArgumentParser, items: list[str] | None) -> dict:
+    """``NAME=VALUE`` items as EnvParams overrides (VALUE: True/False, an int or a float), checked by EnvParams."""
+    if not items:
+        return {}
+    fields = {f.name: f for f in dataclasses.fields(marladona.EnvParams)}
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or name not in fields:
+            ap.error(f"--compare-params {item!r}: expected NAME=VALUE with NAME an EnvParams field")
+        value = {"True": True, "False": False}.get(text)
+        if value is None:
+            try:
+                value = int(text) if text.lstrip("-").isdigit() else float(text)
+            except ValueError:
+                ap.error(f"--compare-params {item!r}: VALUE must be True, False or a number")
+        out[name] = value
+    try:
+        marladona.EnvParams().replace(**out).validate(marladona.EnvConfig(max_team_size=TEAM))
+    except ValueError as e:
+        ap.error(f"--compare-params: {e}")
+    return out
 
 
 if __name__ == "__main__":

@@ -8,9 +8,11 @@ rcssserver's movement and kick parameters, ``matched`` our agents' top speed, ac
 ``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions.
 
 Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
-goals), then a final JSON line ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership",
-"opponent_ownership", ..., "scenarios": {"offensive": {...}, ...}}, "matched": {...}}, ...}`` (W / D / L and
-ownership in %, from blue's point of view).
+goals, where the ball was in play, HELIOS's goalie catches), then a final JSON line ``{"modes": {"native":
+{"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for", "goals_against",
+"opponent_catches", "ball_thirds", ..., "scenarios": {"offensive": {...}, ...}}, "matched": {...}}, ...}`` (W / D
+/ L, ownership and ``ball_thirds`` in %, from blue's point of view: ``ball_thirds`` is the share of the play
+cycles with the ball in our third, the middle third and HELIOS's third of the pitch).
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -49,14 +51,19 @@ def _stats(per_game: list[dict]) -> dict:
         "ownership": round(100.0 * float(res.ownership[:, 0].mean()), 2),
         "opponent_ownership": round(100.0 * float(res.ownership[:, 1].mean()), 2),
         "goals_for": round(c["goals_for"] / n, 3), "goals_against": round(c["goals_against"] / n, 3),
+        # where the play was and how often the Sim2D goalie caught the ball (our team has no goalie)
+        "opponent_catches": round(sum(g["red"]["catches"] for g in per_game) / n, 3),
+        "ball_thirds": [round(100.0 * sum(g["ball_thirds"][k] for g in per_game) / n, 1) for k in range(3)],
         "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
         "timed_out": sum(1 for g in per_game if g.get("timed_out")),
     }
 
 
 def _row(label: str, s: dict) -> str:
+    own, mid, att = s["ball_thirds"]
     return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {s['ownership']:.0f}"
-            f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} |")
+            f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} | "
+            f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -102,11 +109,8 @@ def main(argv: list[str] | None = None) -> int:
                 record = None if a.out is None else os.path.join(a.out, mode, scen.name)
                 r = run_sim2d_games(cmd, 1, blue=a.checkpoint, team_size=a.team_size, half_time_s=a.half_time,
                                     seed=a.seed + i, game_timeout_s=a.game_timeout, capabilities=mode,
-                                    scenario=scen, record_dir=record)
+                                    scenario=scen, record_dir=record, record_start=i)
                 g = r["per_game"][0]
-                if record is not None:  # one game per call: name it by its index in the scenario
-                    for ext in ("rcg", "json"):
-                        os.replace(os.path.join(record, f"game0.{ext}"), os.path.join(record, f"game{i}.{ext}"))
                 per[mode][scen.name].append(g)
                 done += 1
                 print(f"[{done}/{total}] {mode} {scen.name} game {i}: MARLadona {g['score']['r']} - "
@@ -116,9 +120,11 @@ def main(argv: list[str] | None = None) -> int:
     out = {"checkpoint": a.checkpoint, "team_size": a.team_size, "half_time_s": a.half_time,
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, halves of {a.half_time:g} s; "
-          "W / D / L and ownership in % (ours / HELIOS), goals per game")
-    print("| mode / scenario | games | win | draw | loss | own | HELIOS own | goals for | goals against |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "W / D / L and ownership in % (ours / HELIOS), goals per game, the share of play with the ball in our "
+          "third / the middle / HELIOS's third (%), HELIOS goalie catches per game")
+    print("| mode / scenario | games | win | draw | loss | own | HELIOS own | goals for | goals against | ball: ours /"
+          " middle / theirs | HELIOS catches |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in modes:
         games = [g for gs in per[mode].values() for g in gs]
         s = _stats(games)

@@ -120,6 +120,10 @@ def main() -> None:
                     help="PPO passes over each iteration's samples (PPOConfig.num_epochs)")
     ap.add_argument("--learning-rate", type=float, default=TrainConfig().ppo.learning_rate,
                     help="initial learning rate (PPOConfig.learning_rate; the adaptive schedule moves it)")
+    ap.add_argument("--lr-schedule", choices=("adaptive", "fixed"), default=TrainConfig().ppo.lr_schedule,
+                    help="learning-rate schedule (PPOConfig.lr_schedule)")
+    ap.add_argument("--desired-kl", type=float, default=TrainConfig().ppo.desired_kl,
+                    help="KL target of the adaptive schedule (PPOConfig.desired_kl)")
     ap.add_argument("--entropy-coef", type=float, default=TrainConfig().ppo.entropy_coef,
                     help="weight of the entropy bonus (PPOConfig.entropy_coef)")
     ap.add_argument("--team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
@@ -177,7 +181,8 @@ def main() -> None:
                          initial_stage=args.initial_stage,
                          initial_field_level=levels[0], initial_ball_level=levels[1],
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs,
-                                                 learning_rate=args.learning_rate, entropy_coef=args.entropy_coef),
+                                                 learning_rate=args.learning_rate, entropy_coef=args.entropy_coef,
+                                                 lr_schedule=args.lr_schedule, desired_kl=args.desired_kl),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1]),

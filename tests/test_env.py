@@ -244,6 +244,45 @@ def test_ball_over_side_line_respawns_on_the_line(env3):
     assert 0.3 < float(state.ball_pos[0, 0]) < 0.35
 
 
+def test_ball_out_respawns_clear_of_agents_and_posts(env3):
+    """A ball out next to agents respawns on the line beside them, not inside one: inside an agent it would be
+    pushed back over the line every substep and stay stuck there (one ball-out per substep)."""
+    params = env3.default_params
+    _, step, _ = jitted(env3)
+    hl, hw, ghw = 2.7, 1.8, 0.48
+    reach = params.agent_radius + params.ball_radius
+    # Side line: blue 0 stands on the respawn point, blue 1 beside it on the left. The point just left of blue 0
+    # is nearer but overlaps blue 1; the one just right of blue 0 is clear.
+    agents = {0: (0.5, hw - 0.02, 0.0), 1: (0.28, hw - 0.05, 0.0), 3: (-1.0, 0.0, 0.0)}
+    state = scene(env3, params, agents, (0.45, hw + 0.01), ball_vel=(0.0, 0.5), team_size=(2, 1))
+    state, _, _, _, _, info = step(keys(1), state, zero_actions(env3), params)
+    assert int(info["events"]["ball_out"][0]) == 1
+    ball = np.asarray(state.ball_pos[0])
+    assert ball[1] == pytest.approx(hw - params.out_respawn_inset, abs=1e-3) and ball[0] > 0.6
+    gaps = np.linalg.norm(np.asarray(state.pose[0, [0, 1, 3], :2]) - ball, axis=-1)
+    assert gaps.min() >= reach - 1e-4, gaps
+    for _ in range(5):  # it stays out of the agents and in play
+        state, _, _, _, _, info = step(keys(1), state, zero_actions(env3), params)
+        assert int(info["events"]["ball_out"][0]) == 0
+    np.testing.assert_allclose(np.asarray(state.ball_pos[0]), ball, atol=0.01)
+    # End line just outside a post, an agent beside the post: the ball slides along the line past both.
+    post_reach = params.post_radius + params.ball_radius
+    agents = {0: (hl - 0.03, ghw + 0.18, 0.0), 3: (-1.0, 0.0, 0.0)}
+    state = scene(env3, params, agents, (hl + 0.01, ghw + 0.05), ball_vel=(0.5, 0.0))
+    state, _, _, term, _, info = step(keys(1), state, zero_actions(env3), params)
+    assert not bool(term[0]) and int(info["events"]["ball_out"][0]) == 1
+    ball = np.asarray(state.ball_pos[0])
+    assert ball[0] == pytest.approx(hl - params.out_respawn_inset, abs=1e-6)
+    assert np.hypot(ball[0] - hl, ball[1] - ghw) >= post_reach - 1e-4
+    assert np.linalg.norm(np.asarray(state.pose[0, 0, :2]) - ball) >= reach - 1e-4
+    # The rule before (out_respawn_clear off): the ball respawns inside blue 0 and is pushed out again.
+    old = params.replace(out_respawn_clear=False)
+    state = scene(env3, old, {0: (0.5, hw - 0.02, 0.0), 3: (-1.0, 0.0, 0.0)}, (0.5, hw + 0.01), ball_vel=(0.0, 0.5))
+    state, _, _, _, _, info = step(keys(1), state, zero_actions(env3), old)
+    assert int(info["events"]["ball_out"][0]) > 1
+    assert np.linalg.norm(np.asarray(state.pose[0, 0, :2] - state.ball_pos[0])) < reach - 0.05
+
+
 def test_ownership_rule(env3):
     from marladona.env.referee import ownership
     params = env3.default_params

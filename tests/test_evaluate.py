@@ -118,6 +118,28 @@ def test_large_teams_observe_five_neighbours_on_a_larger_field():
         play_env(EnvConfig(), EnvParams(), 12)
 
 
+def test_evaluate_takes_the_large_team_settings_from_the_command_line(monkeypatch, capsys):
+    """``--play.*`` sets PlayConfig for the games (neighbours observed, field growth) and the report names it."""
+    import marladona.evaluate.report as report_mod
+    from marladona.cli import main
+
+    seen = []
+    real = report_mod.play_games
+    monkeypatch.setattr(report_mod, "play_games", lambda *a, **k: seen.append(k["play"]) or real(*a, **k))
+    assert main(["evaluate", "--checkpoint", "pretrained/3v3", "--team-size", "5", "--games", "2", "--json",
+                 "--play.large-team-neighbours", "4", "--play.field-growth-from", "3"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert seen == [PlayConfig(large_team_neighbours=4, field_growth_from=3)]
+    assert line["play"] == {"large_team_from": 5, "large_team_neighbours": 4, "field_growth_from": 3}
+    cfg, params = play_env(EnvConfig(max_team_size=3), EnvParams(), 5, play=seen[0])
+    assert cfg.num_neighbours == 4 and params.field_width == pytest.approx(3.6 * math.sqrt(5 / 3))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", "--checkpoint", "pretrained/3v3", "--play.large-team-neighbours", "0"])
+    assert exit_info.value.code == 2
+    err = " ".join(capsys.readouterr().err.split())
+    assert "PlayConfig.large_team_neighbours=0 is outside the allowed range [1, 11]" in err
+
+
 @pytest.fixture(scope="module")
 def evaluation(tmp_path_factory):
     """``marladona evaluate`` of the shipped 3v3 team at 5v5 against itself, in all scenarios (small)."""

@@ -123,9 +123,13 @@ def test_metadata_and_dynamic_axes(exported, ckpt):
     np.testing.assert_array_equal(session.run(["action"], feed)[0], empty)
 
 
-def test_cli_export_verify(tmp_path, capsys):
+def test_cli_export_verify(tmp_path, capsys, monkeypatch):
     from marladona.cli import main
+    from marladona.train import checkpoint as ckpt_lib
 
+    loads = []
+    real_load = ckpt_lib.load_checkpoint
+    monkeypatch.setattr(ckpt_lib, "load_checkpoint", lambda *a, **k: loads.append(a) or real_load(*a, **k))
     out = tmp_path / "team.onnx"
     assert main(["export", "--checkpoint", str(PRETRAINED), "--out", str(out), "--verify", "--verify-games", "4",
                  "--verify-steps", "0"]) == 0
@@ -133,6 +137,7 @@ def test_cli_export_verify(tmp_path, capsys):
     assert line["max_abs_diff"] <= TOL
     assert line["inputs"]["local"][1] == 18 and list(line["outputs"]) == ["action"]
     assert line["absent_neighbours"] > 0
+    assert len(loads) == 1  # the model and the check come from one load
     onnx.checker.check_model(onnx.load(str(out)))
     assert main(["export", "--checkpoint", str(tmp_path / "missing"), "--out", str(out)]) == 2
     assert "neither a checkpoint directory" in capsys.readouterr().err

@@ -299,6 +299,9 @@ class CountingTask:
     def minibatch_choice(self, state):
         return state % 2
 
+    def shard_spec(self, split, whole):
+        return whole
+
 
 TARGET_NET = ActorCritic(NetworkConfig(encoder_hidden=(8,), encoder_features=4, mlp_hidden=(32,)), action_size=1)
 TARGET_PPO = PPOConfig(num_steps=4, num_epochs=4, num_minibatches=2, learning_rate=3e-3, gradient_chunk=64,

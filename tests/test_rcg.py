@@ -44,6 +44,17 @@ def test_rcg_round_trip_at_sim2d_scale(tmp_path):
         read_rcg(tmp_path / "bad.rcg")
 
 
+def test_rcg_team_names_are_the_ones_the_server_accepts():
+    """Game logs and the server's ``init`` share one team-name rule (bridge.TEAM_NAME_RE)."""
+    from marladona.sim2d.bridge import TEAM_NAME_RE, team_name
+    from marladona.sim2d.game import TEAM_NAME_RE as SERVER_RE
+
+    assert SERVER_RE is TEAM_NAME_RE
+    for text, name in [("our team", "our_team"), ("a+b-c_9", "a+b-c_9"), ("", "null"), ("ä/é" * 10, "_" * 15)]:
+        assert team_name(text) == name and TEAM_NAME_RE.match(name)
+    assert not TEAM_NAME_RE.match("our team") and not TEAM_NAME_RE.match("x" * 16)
+
+
 RCG2TXT = shutil.which("rcg2txt")
 
 

@@ -152,6 +152,46 @@ def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, 
         assert (out / "sim2d" / name / "game0.json").is_file()
 
 
+def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monkeypatch, capsys):
+    """``bench/helios_eval.py --out`` plays one game per call; game i of a scenario is ``game{i}`` (each call once
+    wrote ``game0`` and renamed it, which overwrote game 0 with game 1). The Sim2D team here is the scripted one
+    in the kinematic world, in place of HELIOS; the benchmark needs only a directory that looks like helios-base."""
+    import importlib.util
+    import json
+    import os
+    import sys
+    from pathlib import Path
+
+    helios = tmp_path / "helios"
+    helios.mkdir()
+    for name in ("start.sh", "sample_player"):
+        (helios / name).write_text("")
+    team = f"'{sys.executable}' '{os.path.join(os.path.dirname(__file__), 'sim2d_scripted_team.py')}' {{port}} 1"
+    calls: list[dict] = []
+    _scripted_games(monkeypatch, calls)
+    import marladona.sim2d.evaluate as sim2d_evaluate
+
+    scripted = sim2d_evaluate.run_sim2d_games
+    monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", lambda cmd, games=1, **kw: scripted(team, games, **kw))
+    spec = importlib.util.spec_from_file_location("helios_eval", Path(__file__).parents[1] / "bench" / "helios_eval.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    out = tmp_path / "games"
+    assert bench.main(["--helios-dir", str(helios), "--games", "3", "--scenarios", "equal", "--modes", "matched",
+                       "--out", str(out)]) == 0
+    assert [c["seed"] for c in calls] == [0, 1, 2] and {c["record_start"] for c in calls} == {0, 1, 2}
+    starts = []
+    for i in range(3):
+        log = read_rcg(out / "matched" / "equal" / f"game{i}.rcg")
+        assert (out / "matched" / "equal" / f"game{i}.json").is_file()
+        starts.append(tuple(np.round(log["ball"][0], 3)))
+    assert len(set(starts)) == 3  # three games, three seeds: no file holds another's game
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    matched = line["modes"]["matched"]
+    assert matched["games"] == 3 and matched["opponent_catches"] == 0  # the scripted team has no goalie
+    assert sum(matched["ball_thirds"]) == pytest.approx(100.0, abs=0.2)
+
+
 def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
     from marladona.sim2d.server import parse_args
 

@@ -200,3 +200,25 @@ def test_cli_serves_a_game_and_prints_the_summary():
     summary = json.loads(lines[-1])
     assert summary["duration_cycles"] == 20 and summary["outcome_blue"] == "draw"
     c.close()
+
+
+def test_goalie_catches_and_the_balls_third_are_in_the_game_summary():
+    """The summary counts each side's goalie catches and where the ball was in play (blue's thirds), which
+    ``bench/helios_eval.py`` reports per mode."""
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    game = Game(GameConfig(team_size=1, blue="idle", seed=0), make_world(ServerConfig(world="kinematic")))
+    keeper = game.join("Keeper", 18, True)
+    game.command(keeper, [["move", "-50", "0"]])
+    game.step()
+    game.referee.kick_off("l")
+    game.referee.ball_played()
+    assert game.referee.mode == "play_on"
+    game.world.set_ball(-49.4, 0.0)  # in front of the keeper, in its penalty area: blue's attacking third
+    game.command(keeper, [["catch", "0"]])
+    game.step()
+    assert game.referee.mode == "free_kick_l"
+    s = game.summary()
+    assert s["red"]["catches"] == 1 and s["blue"]["catches"] == 0
+    assert s["ball_thirds"][2] > 0 and sum(s["ball_thirds"]) == pytest.approx(1.0)

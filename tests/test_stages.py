@@ -131,6 +131,12 @@ def test_stage_static_share_picks_the_stage_value():
                          static_share=(0.25, 0.0))
     assert [float(curriculum.stage_static_share(1.0, jnp.int32(k), config)) for k in range(3)] == [1.0, 0.25, 0.0]
     assert curriculum.stage_static_share(0.25, jnp.int32(1), StageConfig.off()) == 0.25  # no shares: unchanged
+    # One rule for the traced lookup and for TrainConfig's check of static share + buffer share per stage.
+    assert config.static_shares(1.0) == (1.0, 0.25, 0.0)
+    assert dataclasses.replace(config, static_share=()).static_shares(0.5) == (0.5, 0.5, 0.5)
+    from marladona.train.config import SelfPlayConfig, TrainConfig
+    with pytest.raises(ValueError, match="stage 1: the static share 0.25 plus SelfPlayConfig.share"):
+        TrainConfig(stages=config, static_share=1.0, selfplay=SelfPlayConfig(share=(0.0, 0.9)))
 
 
 def test_a_stage_changes_the_share_of_standing_red_teams():

@@ -151,6 +151,15 @@ def test_checkpoint_round_trip(runs, tmp_path):
         ckpt_lib.load_train_state(path, straight)
     with pytest.raises(FileNotFoundError, match="checkpoint"):
         marladona.load_checkpoint(tmp_path / "nothing")
+    # Saving over a checkpoint replaces it and keeps its other files; any other directory is refused, untouched.
+    (path / "README.md").write_text("the team")
+    ckpt_lib.save_checkpoint(path, straight.params, TINY, 5)
+    assert ckpt_lib.read_meta(path)["iteration"] == 5 and (path / "README.md").read_text() == "the team"
+    for other in (root / "straight", tmp_path):
+        before = sorted(p.name for p in other.iterdir())
+        with pytest.raises(FileExistsError, match="not a checkpoint directory"):
+            ckpt_lib.save_checkpoint(other, straight.params, TINY, 6)
+        assert sorted(p.name for p in other.iterdir()) == before
 
 
 def test_config_json_round_trip_and_validation():

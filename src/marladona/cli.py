@@ -12,6 +12,8 @@ import os
 import sys
 from typing import Literal
 
+from marladona.config import PlayConfig
+
 USAGE = """usage: marladona <command> [options]
 
 commands:
@@ -53,6 +55,8 @@ class EvaluateArgs:
     sim2d_capabilities: Literal["native", "matched"] = "native"
     """Opponent sim2d: its players' movement and kick: 'native' (rcssserver's parameters) or 'matched' (our
     agents' top speed, acceleration and kick speed); recorded in each sim2d cell of results.json."""
+    play: PlayConfig = dataclasses.field(default_factory=PlayConfig)
+    """How the checkpoint plays team sizes other than its trained one: neighbours observed and field size."""
     sim2d_record: bool = False
     """Opponent sim2d: also write each game as an rcssserver log and a replay, OUT/sim2d/SCENARIO/game{i}.rcg and
     .json (needs --out)."""
@@ -142,14 +146,14 @@ def _evaluate(argv: list[str]) -> int:
                                 seed=args.seed, field_level=args.field_level, sim2d_team_cmd=args.sim2d_team_cmd,
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
-                                progress=progress)
+                                play=args.play, progress=progress)
     if args.out:
         files = write_report(report, args.out)
     if args.json:
         cells = report["cells"]
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
         line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
-                    cells=cells)
+                    play=report["play"], cells=cells)
         print(json.dumps(line))
     else:
         print(markdown_table(report), end="")

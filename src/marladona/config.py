@@ -2,7 +2,8 @@
 
 Everything that fixes an array shape lives in :class:`EnvConfig` (a frozen dataclass of Python values, hashable,
 usable as a ``jax.jit`` static argument). Every numeric knob that does not change a shape lives in
-:class:`marladona.env.params.EnvParams`, a pytree passed to ``reset`` / ``step``.
+:class:`marladona.env.params.EnvParams`, a pytree passed to ``reset`` / ``step``. :class:`PlayConfig` says how a
+checkpoint's shapes and field change for team sizes it did not train at (``marladona evaluate --play.*``).
 """
 
 from __future__ import annotations
@@ -81,3 +82,27 @@ class EnvConfig:
     def num_agents(self) -> int:
         """Agent slots of both teams: blue ``[0, max_team_size)`` then red."""
         return 2 * self.max_team_size
+
+
+@dataclasses.dataclass(frozen=True)
+class PlayConfig:
+    """How a checkpoint's environment is set up for a team size other than the one it trained at."""
+
+    large_team_from: int = 5
+    """From this many players per team on, agents observe ``large_team_neighbours`` neighbours (paper: 5v5)."""
+    large_team_neighbours: int = 5
+    """N_max for large teams: closest teammates and closest opponents observed (paper: 5)."""
+    field_growth_from: int = 5
+    """Team size whose area per player the field keeps for larger teams: with ``n`` players per team above
+    this, the field's length, width and goals grow by ``sqrt(n / field_growth_from)`` (11v11: x1.48, a
+    8.0 m x 5.3 m field at the top level). The paper does not state the field size of its large games. 11 keeps
+    the trained field for every team size."""
+
+    def __post_init__(self) -> None:
+        check_int("PlayConfig.large_team_from", self.large_team_from, 1, 11)
+        check_int("PlayConfig.large_team_neighbours", self.large_team_neighbours, 1, 11)
+        check_int("PlayConfig.field_growth_from", self.field_growth_from, 1, 11)
+
+    def field_scale(self, team_size: int) -> float:
+        """The factor on the trained field's length, width and goal widths at ``team_size`` players per team."""
+        return math.sqrt(team_size / self.field_growth_from) if team_size > self.field_growth_from else 1.0

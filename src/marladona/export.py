@@ -217,12 +217,19 @@ def model_metadata(config: Any, *, beta_params: bool = False, iteration: int | N
 def export_checkpoint(checkpoint: str | Path, out: str | Path, *, beta_params: bool = False) -> Any:
     """Write the actor of ``checkpoint`` (a checkpoint or run directory) to ``out`` (atomically); returns the
     model."""
-    from marladona.train.checkpoint import atomic_write_bytes, load_checkpoint, read_meta
+    from marladona.train.checkpoint import load_checkpoint, read_meta
 
-    params, config = load_checkpoint(checkpoint)
-    model = build_actor_model(params["actor"], beta_params=beta_params,
-                              metadata=model_metadata(config, beta_params=beta_params,
-                                                       iteration=read_meta(checkpoint).get("iteration")))
+    return write_actor_model(load_checkpoint(checkpoint), out, beta_params=beta_params,
+                             iteration=read_meta(checkpoint).get("iteration"))
+
+
+def write_actor_model(ckpt: Any, out: str | Path, *, beta_params: bool = False, iteration: int | None = None) -> Any:
+    """Write the actor of a loaded checkpoint (``load_checkpoint``'s result) to ``out`` (atomically); returns the
+    model."""
+    from marladona.train.checkpoint import atomic_write_bytes
+
+    model = build_actor_model(ckpt.params["actor"], beta_params=beta_params,
+                              metadata=model_metadata(ckpt.config, beta_params=beta_params, iteration=iteration))
     atomic_write_bytes(out, model.SerializeToString())
     return model
 
@@ -326,9 +333,13 @@ class ExportArgs:
 def main(argv: list[str] | None = None) -> int:
     import tyro
 
+    from marladona.train.checkpoint import load_checkpoint, read_meta
+
     args = tyro.cli(ExportArgs, args=list(sys.argv[1:] if argv is None else argv), prog="marladona export")
     try:
-        model = export_checkpoint(args.checkpoint, args.out, beta_params=args.beta_params)
+        ckpt = load_checkpoint(args.checkpoint)  # loaded once, for the model and for --verify
+        model = write_actor_model(ckpt, args.out, beta_params=args.beta_params,
+                                  iteration=read_meta(args.checkpoint).get("iteration"))
     except (FileNotFoundError, ValueError, ImportError) as exc:
         print(f"marladona export: {exc}", file=sys.stderr)
         return 2
@@ -336,9 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote {args.out}")
         return 0
     from marladona.env.soccer import SoccerEnv
-    from marladona.train.checkpoint import load_checkpoint
 
-    ckpt = load_checkpoint(args.checkpoint)
     env = SoccerEnv(ckpt.config.env)
     m = env.max_team_size
     obs = sample_observations(env, ckpt.config.env_params, team_sizes=[(b, r) for b in range(1, m + 1)

@@ -176,6 +176,10 @@ class EnvParams:
     """A team owns the ball when its closest agent is within this distance and no opponent is (m)."""
     out_respawn_inset: float = 0.005
     """A ball over a line respawns this far inside it, at rest (m)."""
+    out_respawn_clear: bool = struct.field(pytree_node=False, default=True)
+    """Slide a respawned ball along its line to the nearest point clear of the agents and posts
+    (``referee.clear_respawn``); off, it respawns where it crossed, inside an agent standing there, which pushes
+    it out again every substep (the rule before; configurations saved before this field existed load with on)."""
     # --- team sizes -------------------------------------------------------------------------------------
     team_size_min: int = 1
     """Fewest active players per team, drawn per game and team at reset."""

@@ -22,9 +22,11 @@ class BallRuling(NamedTuple):
     out: jax.Array   # int32: number of times the ball left the field this control step
 
 
-def rule_ball(b: Bodies, geo: Geometry, ruling: BallRuling, params: EnvParams) -> tuple[Bodies, BallRuling]:
+def rule_ball(b: Bodies, geo: Geometry, ruling: BallRuling, params: EnvParams,
+              active: jax.Array | None = None) -> tuple[Bodies, BallRuling]:
     """After a substep: a ball centre beyond a goal line between the posts is a goal (blue attacks +x); a ball
-    beyond a line otherwise is out and respawns at rest ``out_respawn_inset`` inside the line it crossed.
+    beyond a line otherwise is out and respawns at rest ``out_respawn_inset`` inside the line it crossed, slid
+    along that line to the nearest point clear of every active agent (``active [A, B]``) and goal post.
     Once a goal is given the ball is left alone until the game resets."""
     beyond_x = jnp.abs(b.bx) > geo.hl
     between_posts = jnp.abs(b.by) < geo.ghw
@@ -34,13 +36,60 @@ def rule_ball(b: Bodies, geo: Geometry, ruling: BallRuling, params: EnvParams) -
     out_now = undecided & ~goal_now & (beyond_x | (jnp.abs(b.by) > geo.hw))
     lim_x = geo.hl - params.out_respawn_inset
     lim_y = geo.hw - params.out_respawn_inset
-    bx = jnp.where(out_now, jnp.clip(b.bx, -lim_x, lim_x), b.bx)
-    by = jnp.where(out_now, jnp.clip(b.by, -lim_y, lim_y), b.by)
+    bx = jnp.clip(b.bx, -lim_x, lim_x)
+    by = jnp.clip(b.by, -lim_y, lim_y)
+    if active is not None:
+        bx, by = clear_respawn(bx, by, beyond_x, b, active, geo, lim_x, lim_y, params)
+    bx = jnp.where(out_now, bx, b.bx)
+    by = jnp.where(out_now, by, b.by)
     bvx = jnp.where(out_now, 0.0, b.bvx)
     bvy = jnp.where(out_now, 0.0, b.bvy)
     goal = jnp.where(goal_now, scorer, ruling.goal)
     return (b._replace(bx=bx, by=by, bvx=bvx, bvy=bvy),
             BallRuling(goal=goal.astype(jnp.int32), out=ruling.out + out_now.astype(jnp.int32)))
+
+
+def clear_respawn(bx: jax.Array, by: jax.Array, along_y: jax.Array, b: Bodies, active: jax.Array, geo: Geometry,
+                  lim_x: jax.Array, lim_y: jax.Array, params: EnvParams,
+                  sweeps: int = 3) -> tuple[jax.Array, jax.Array]:
+    """Slide a respawn point ``(bx, by) [B]`` along its line to a point near it whose ball overlaps no active
+    agent and no goal post: along y on an end line (``along_y``), along x on a side line. A ball respawned
+    inside an agent is pushed out through the line again every substep and stays stuck in it.
+
+    Each obstacle blocks an open interval of the line. The point is pushed past the intervals that hold it,
+    ``sweeps`` times towards +u and, apart, towards -u (a chain of up to ``sweeps`` touching obstacles is
+    crossed); the nearer of the two ends that is clear and within the line's limits is taken, or the point
+    itself when it is clear or neither is. Arrays stay ``[A + 4, B]``: this runs every substep."""
+    post_x = jnp.stack([geo.hl, geo.hl, -geo.hl, -geo.hl])                          # [4, B]
+    post_y = jnp.stack([geo.ghw, -geo.ghw, geo.ghw, -geo.ghw])
+    ox = jnp.concatenate([b.x, post_x])                                              # [A + 4, B]
+    oy = jnp.concatenate([b.y, post_y])
+    reach = jnp.concatenate([jnp.broadcast_to(params.agent_radius, b.x.shape),
+                             jnp.broadcast_to(params.post_radius, post_x.shape)]) + params.ball_radius
+    present = jnp.concatenate([active, jnp.ones(post_x.shape, bool)])
+    u0, v = jnp.where(along_y, by, bx), jnp.where(along_y, bx, by)                  # slide u, keep v
+    ou = jnp.where(along_y, oy, ox)
+    half_sq = reach**2 - (jnp.where(along_y, ox, oy) - v) ** 2
+    blocks = present & (half_sq > 0.0)
+    half = jnp.sqrt(jnp.maximum(half_sq, 0.0)) * (1.0 + 1e-4) + 1e-5                 # ends just outside
+    lo, hi = ou - half, ou + half
+    lim_u = jnp.where(along_y, lim_y, lim_x)
+
+    def held(u):  # [O, B]: the obstacles whose interval holds u
+        return blocks & (u > lo) & (u < hi)
+
+    up, down = u0, u0
+    for _ in range(sweeps):
+        up = jnp.maximum(up, jnp.max(jnp.where(held(up), hi, -jnp.inf), axis=0))
+        down = jnp.minimum(down, jnp.min(jnp.where(held(down), lo, jnp.inf), axis=0))
+
+    def free(u):
+        return ~held(u).any(0) & (jnp.abs(u) <= lim_u)
+
+    up_ok, down_ok = free(up), free(down)
+    side = jnp.where(up_ok & (~down_ok | (up - u0 <= u0 - down)), up, jnp.where(down_ok, down, u0))
+    u = jnp.where(held(u0).any(0), side, u0)
+    return jnp.where(along_y, v, u), jnp.where(along_y, u, v)
 
 
 def ownership(pose: jax.Array, active: jax.Array, ball_pos: jax.Array, radius) -> jax.Array:

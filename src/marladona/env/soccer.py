@@ -274,7 +274,7 @@ class SoccerEnv:
         def sub(_, carry):
             b, ruling = carry
             b = physics.substep(b, cmd, active_t, state.ball_damping, geo, params, cfg.contact_iterations)
-            return referee.rule_ball(b, geo, ruling, params)
+            return referee.rule_ball(b, geo, ruling, params, active_t if params.out_respawn_clear else None)
 
         ruling0 = referee.BallRuling(goal=jnp.full((batch,), referee.NO_GOAL, jnp.int32),
                                      out=jnp.zeros((batch,), jnp.int32))

@@ -9,6 +9,7 @@ Their cells record the Sim2D team's ``capabilities`` (``native`` or ``matched``)
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Callable, Sequence
@@ -87,7 +88,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
         "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
         "field_level": field_level, "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
-        "opponents": [o.name for o in opponents], "cells": cells,
+        "opponents": [o.name for o in opponents], "play": dataclasses.asdict(play), "cells": cells,
     }
 
 

@@ -15,9 +15,8 @@ more neighbours (the paper uses 5 from 5v5 up) and the field grows (:class:`Play
 from __future__ import annotations
 
 import dataclasses
-import math
 
-from marladona.config import EnvConfig, check_int
+from marladona.config import EnvConfig, PlayConfig, check_int
 from marladona.env.params import EnvParams
 
 
@@ -53,30 +52,6 @@ def parse_scenarios(text: str) -> list[Scenario]:
     if unknown:
         raise ValueError(f"scenarios={text!r}: unknown {unknown}; allowed: all or a list of {list(SCENARIOS)}")
     return [SCENARIOS[n] for n in dict.fromkeys(names)]
-
-
-@dataclasses.dataclass(frozen=True)
-class PlayConfig:
-    """How a checkpoint's environment is set up for a team size other than the one it trained at."""
-
-    large_team_from: int = 5
-    """From this many players per team on, agents observe ``large_team_neighbours`` neighbours (paper: 5v5)."""
-    large_team_neighbours: int = 5
-    """N_max for large teams: closest teammates and closest opponents observed (paper: 5)."""
-    field_growth_from: int = 5
-    """Team size whose area per player the field keeps for larger teams: with ``n`` players per team above
-    this, the field's length, width and goals grow by ``sqrt(n / field_growth_from)`` (11v11: x1.48, a
-    8.0 m x 5.3 m field at the top level). The paper does not state the field size of its large games. 11 keeps
-    the trained field for every team size."""
-
-    def __post_init__(self) -> None:
-        check_int("PlayConfig.large_team_from", self.large_team_from, 1, 11)
-        check_int("PlayConfig.large_team_neighbours", self.large_team_neighbours, 1, 11)
-        check_int("PlayConfig.field_growth_from", self.field_growth_from, 1, 11)
-
-    def field_scale(self, team_size: int) -> float:
-        """The factor on the trained field's length, width and goal widths at ``team_size`` players per team."""
-        return math.sqrt(team_size / self.field_growth_from) if team_size > self.field_growth_from else 1.0
 
 
 def play_env(env_config: EnvConfig, env_params: EnvParams, team_size: int, scenario: Scenario | None = None,

@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import random
+import re
 
 from marladona.sim2d.sexp import fmt
 
@@ -53,6 +54,16 @@ GOAL_AREA_LENGTH = 5.5
 GOAL_AREA_WIDTH = 18.32
 CENTER_CIRCLE_R = 9.15
 PITCH_MARGIN = 5.0
+
+TEAM_NAME_CHARS = "-+_a-zA-Z0-9"
+"""Characters of a team name in ``init`` (``-``, ``+``, ``_``, letters and digits), at most 15 of them; the server
+refuses others, and game logs write names with these only."""
+TEAM_NAME_RE = re.compile(rf"^[{TEAM_NAME_CHARS}]{{1,15}}$")
+
+
+def team_name(text: str) -> str:
+    """``text`` as a valid team name: other characters become ``_``, cut to 15; empty gives ``null``."""
+    return re.sub(rf"[^{TEAM_NAME_CHARS}]", "_", text)[:15] or "null"
 
 
 def wrap_deg(a: float) -> float:
@@ -88,8 +99,8 @@ def rcss_deg(rad: float) -> int:
 
 
 def rcss_deg_round(rad: float) -> int:
-    """rcssserver's ``Rad2IDegRound`` of the normalised angle (``see`` v7+, v7 ``hear``): whole degrees,
-    rounded to the nearest, halves to even (C's ``rint``)."""
+    """rcssserver's ``Rad2IDegRound`` of the normalised angle (``see`` v7+, ``see_global``, v7 ``hear``): whole
+    degrees, rounded to the nearest, halves to even (C's ``rint``)."""
     return int(round(math.degrees(normalize_rad(rad))))
 
 

@@ -64,9 +64,10 @@ class EnvWorld(World):
         blue: str = "bot",
         noise: bool = True,
         seed: int = 0,
-        substeps: int = 4,
+        substeps: int | None = None,
         capabilities: str = "native",
     ):
+        substeps = EnvConfig().substeps if substeps is None else substeps
         self.team_size = team_size
         self.scales = scales
         base = SoccerEnv(EnvConfig(max_team_size=team_size)).default_params

@@ -8,7 +8,8 @@ sim2d``).
                     host: str = "127.0.0.1", seed: int = 0, game_timeout_s: float = 600.0,
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
                     connect_wait: int = 300, capabilities: str = "native",
-                    scenario: Scenario | str | None = None, record_dir: str | None = None) -> dict
+                    scenario: Scenario | str | None = None, record_dir: str | None = None,
+                    record_start: int = 0) -> dict
 
 For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
 placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
@@ -22,7 +23,8 @@ and kick speed (see ``serve-sim2d --capabilities``).
 (each half's and after each goal) as a drop ball instead: the ball at a point drawn from the scenario's box with
 the game's seed, every player (ours and the Sim2D team's) placed as at a training reset
 (:class:`marladona.sim2d.game.GameConfig` ``ball_box``); ``None`` keeps the Sim2D kick-offs. ``record_dir``
-writes each game there as ``game{i}.rcg`` and ``game{i}.json`` (``ServerConfig.record_dir``).
+writes each game there as ``game{i}.rcg`` and ``game{i}.json`` (``ServerConfig.record_dir``), numbered from
+``record_start``.
 """
 
 from __future__ import annotations
@@ -112,6 +114,7 @@ def run_sim2d_games(
     capabilities: str = "native",
     scenario: Scenario | str | None = None,
     record_dir: str | None = None,
+    record_start: int = 0,
 ) -> dict:
     """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
     docstring).
@@ -123,6 +126,8 @@ def run_sim2d_games(
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
+    if record_start < 0:
+        raise ValueError(f"record_start={record_start} is out of range; allowed >= 0")
     if capabilities not in CAPABILITIES:
         raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
     if not team_cmd.strip():
@@ -150,7 +155,7 @@ def run_sim2d_games(
         )
         cfg = ServerConfig(
             host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc,
-            record_dir=record_dir, record_name=f"game{i}",
+            record_dir=record_dir, record_name=f"game{record_start + i}",
         )
         per_game.append(
             asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))

@@ -32,7 +32,7 @@ from marladona.sim2d.referee import Referee, RefereeConfig, other
 from marladona.sim2d.sexp import Quoted, SexpError, to_float, to_int
 from marladona.sim2d.world import BLUE, RED, World, WorldStep
 
-TEAM_NAME_RE = re.compile(r"^[-+_a-zA-Z0-9]{1,15}$")
+TEAM_NAME_RE = bridge.TEAM_NAME_RE
 SAY_RE = re.compile(r"^[0-9A-Za-z().+\-*/?<>_ ]*$")
 MAX_PLAYERS = 11
 MIN_VERSION = 7.0
@@ -225,6 +225,8 @@ class Game:
             "ball_out": 0,
             "goals": [0, 0],
             "play_cycles": 0,
+            "catches": [0, 0],
+            "ball_thirds": [0, 0, 0],
         }
         self._active_dirty = True
         if config.blue != "sim2d":
@@ -483,6 +485,7 @@ class Game:
             self.holder = p
             p.goalie_moves = 0
             self.last_touch = p.side
+            self.stats["catches"][self.team_of_side(p.side)] += 1
             self.referee.goalie_catch(p.side)
             self._hold_ball()
 
@@ -796,6 +799,9 @@ class Game:
         # referee events
         if not ref.dead:
             self.stats["play_cycles"] += 1
+            # blue (side r) attacks the goal at -x: its own third is x > L/6, its attacking third x < -L/6
+            bx = self.world.ball()[0]
+            self.stats["ball_thirds"][0 if bx > PITCH_LENGTH / 6 else 2 if bx < -PITCH_LENGTH / 6 else 1] += 1
             if res.owner >= 0:
                 self.stats["owned_cycles"][res.owner] += 1
             for t in (0, 1):
@@ -1008,6 +1014,7 @@ class Game:
                 "ownership": owned[BLUE] / tot,
                 "passes": self.stats["passes"][BLUE],
                 "ownership_losses": self.stats["ownership_losses"][BLUE],
+                "catches": self.stats["catches"][BLUE],
             },
             "red": {
                 "name": red,
@@ -1016,12 +1023,14 @@ class Game:
                 "ownership": owned[RED] / tot,
                 "passes": self.stats["passes"][RED],
                 "ownership_losses": self.stats["ownership_losses"][RED],
+                "catches": self.stats["catches"][RED],
             },
             "outcome_blue": outcome,
             "ball_out": self.stats["ball_out"],
             "duration_cycles": ref.time,
             "duration_s": ref.time * self.world.scales.cycle_s,
             "play_cycles": self.stats["play_cycles"],
+            "ball_thirds": [c / tot for c in self.stats["ball_thirds"]],
             "starts": [list(b) for b in self.starts],
             **self.world.summary_extra(),
         }

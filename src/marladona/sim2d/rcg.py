@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from marladona.sim2d.bridge import Scales
+from marladona.sim2d.bridge import Scales, team_name
 
 MAX_PLAYERS = 11
 """Player slots per side in every ``show`` line (rcssserver writes all of them; readers expect them)."""
@@ -37,11 +37,6 @@ PLAY_MODES = ("", "before_kick_off", "time_over", "play_on", "kick_off_l", "kick
 PLAY_ON = PLAY_MODES.index("play_on")
 _SHOW_RE = re.compile(r"^\(show (\d+) \(pm (\d+)\) \(tm (\S+) (\S+) (\d+) (\d+)\) \(\(b\) (\S+) (\S+) (\S+) (\S+)\)")
 _PLAYER_RE = re.compile(r"\(\((l|r) (\d+)\) \d+ (0x[0-9a-f]+) (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
-
-
-def _name(text: str) -> str:
-    name = re.sub(r"[^A-Za-z0-9_-]", "_", text)[:15]
-    return name or "null"
 
 
 def write_rcg(path: str | os.PathLike, replay: dict[str, Any], scales: Scales = Scales()) -> str:
@@ -59,7 +54,7 @@ def write_rcg(path: str | os.PathLike, replay: dict[str, Any], scales: Scales = 
     vel[1:] = pose[1:, :, :2] - pose[:-1, :, :2]
     bvel = np.zeros_like(ball)
     bvel[1:] = ball[1:] - ball[:-1]
-    blue, red = _name(replay["teams"]["blue"]), _name(replay["teams"]["red"])
+    blue, red = team_name(replay["teams"]["blue"]), team_name(replay["teams"]["red"])
     f = replay["field"]
     lines = ["ULG5",
              f"(server_param (goal_width {2 * f['half_goal_width'] * scales.length:.4f})"

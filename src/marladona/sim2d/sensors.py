@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 
-from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH, rcss_deg, wrap_deg
+from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH, rcss_deg, rcss_deg_round, wrap_deg
 from marladona.sim2d.game import VIEW_INTERVAL, VIEW_WIDTHS, Game, Player
 from marladona.sim2d.sexp import fmt
 
@@ -70,13 +70,6 @@ def quantize(x: float, q: float) -> float:
 def _q(v: float, q: float) -> float:
     """Quantise and clean the float (so %g prints 19.7, not 19.700000000000003)."""
     return float(f"{quantize(v, q):.10g}")
-
-
-def rint_deg(rad: float) -> int:
-    """Radians to whole degrees, rounded to the nearest with halves to even: rcssserver's ``Rad2IDegRound``
-    (C's ``rint``), which ``see`` (v7+) and ``see_global`` use. ``sense_body`` and ``hear`` truncate instead
-    (:func:`marladona.sim2d.bridge.rcss_deg`)."""
-    return int(round(math.degrees(rad)))
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -192,23 +185,23 @@ def see(game: Game, p: Player) -> str:
         nd = v.noisy(d, x, y, True)
         if abs(math.degrees(ang)) < v.half_angle and d < MAX_OBSERVATION:
             if v.drop(nd):
-                items.append(f"(({name}) {_num(nd)} {rint_deg(ang)})")
+                items.append(f"(({name}) {_num(nd)} {rcss_deg_round(ang)})")
             else:
                 dc, rc = v.vel(d, nd, x, y, 0.0, 0.0)
-                items.append(f"(({name}) {_num(nd)} {rint_deg(ang)} {_num(dc)} {_num(rc)})")
+                items.append(f"(({name}) {_num(nd)} {rcss_deg_round(ang)} {_num(dc)} {_num(rc)})")
         elif d <= v.visible_distance:
-            items.append(f"(({'G' if name.startswith('g') else 'F'}) {_num(nd)} {rint_deg(ang)})")
+            items.append(f"(({'G' if name.startswith('g') else 'F'}) {_num(nd)} {rcss_deg_round(ang)})")
     bx, by, bvx, bvy = game.world.ball()
     d, ang = v.rel(bx, by)
     nd = v.noisy(d, bx, by, False)
     if abs(math.degrees(ang)) < v.half_angle and d < MAX_OBSERVATION:
         if v.drop(nd):
-            items.append(f"((b) {_num(nd)} {rint_deg(ang)})")
+            items.append(f"((b) {_num(nd)} {rcss_deg_round(ang)})")
         else:
             dc, rc = v.vel(d, nd, bx, by, bvx, bvy)
-            items.append(f"((b) {_num(nd)} {rint_deg(ang)} {_num(dc)} {_num(rc)})")
+            items.append(f"((b) {_num(nd)} {rcss_deg_round(ang)} {_num(dc)} {_num(rc)})")
     elif d <= v.visible_distance:
-        items.append(f"((B) {_num(nd)} {rint_deg(ang)})")
+        items.append(f"((B) {_num(nd)} {rcss_deg_round(ang)})")
     for q in sorted(game.players.values(), key=lambda q: (q.side != "l", q.unum)):
         if q is p:
             continue
@@ -216,18 +209,18 @@ def see(game: Game, p: Player) -> str:
         nd = v.noisy(d, q.b.x, q.b.y, False)
         if abs(math.degrees(ang)) < v.half_angle and d < MAX_OBSERVATION:
             if v.drop(nd):
-                items.append(f'((p "{q.team}") {_num(nd)} {rint_deg(ang)})')
+                items.append(f'((p "{q.team}") {_num(nd)} {rcss_deg_round(ang)})')
             else:
                 name = f'p "{q.team}" {q.unum}' + (" goalie" if q.goalie else "")
                 dc, rc = v.vel(d, nd, q.b.x, q.b.y, q.b.vx, q.b.vy)
-                body = rint_deg(math.radians(wrap_deg(q.b.body - v.face)))
-                head = rint_deg(math.radians(wrap_deg(q.face - v.face)))
+                body = rcss_deg_round(math.radians(wrap_deg(q.b.body - v.face)))
+                head = rcss_deg_round(math.radians(wrap_deg(q.face - v.face)))
                 flag = " t" if q.tackle_cycles > 0 else (" k" if q.kicked else "")
                 items.append(
-                    f"(({name}) {_num(nd)} {rint_deg(ang)} {_num(dc)} {_num(rc)} {body} {head}{flag})"
+                    f"(({name}) {_num(nd)} {rcss_deg_round(ang)} {_num(dc)} {_num(rc)} {body} {head}{flag})"
                 )
         elif d <= v.visible_distance:
-            items.append(f"((P) {_num(nd)} {rint_deg(ang)})")
+            items.append(f"((P) {_num(nd)} {rcss_deg_round(ang)})")
     items += _lines(v, p)
     return f"(see {game.referee.time} " + " ".join(items) + ")"
 
@@ -261,7 +254,7 @@ def _lines(v: _Viewer, p: Player) -> list[str]:
         if inter < start or inter > stop:
             continue
         dist = _q(math.exp(quantize(math.log(abs(to_line / math.cos(sight)) + EPS), 0.01)), 0.1)
-        ldir = rint_deg(sight - math.pi / 2 if sight > 0 else sight + math.pi / 2)
+        ldir = rcss_deg_round(sight - math.pi / 2 if sight > 0 else sight + math.pi / 2)
         out.append(f"(({name}) {_num(dist)} {ldir})")
     return out
 
@@ -331,7 +324,7 @@ def see_global(game: Game) -> str:
         flag = " t" if q.tackle_cycles > 0 else (" k" if q.kicked else "")
         parts.append(
             f"(({name}) {_num(_q(q.b.x, 1e-4))} {_num(_q(q.b.y, 1e-4))} {_num(_q(q.b.vx, 1e-4))} "
-            f"{_num(_q(q.b.vy, 1e-4))} {rint_deg(math.radians(q.b.body))} "
-            f"{rint_deg(math.radians(q.b.neck))}{flag})"
+            f"{_num(_q(q.b.vy, 1e-4))} {rcss_deg_round(math.radians(q.b.body))} "
+            f"{rcss_deg_round(math.radians(q.b.neck))}{flag})"
         )
     return " ".join(parts) + ")"

@@ -91,16 +91,18 @@ def make_world(cfg: ServerConfig) -> World:
             seed=g.seed,
             capabilities=cfg.capabilities,
         )
-    limits = None
-    if cfg.capabilities == "matched":
-        from marladona.env.params import EnvParams
+    # The kinematic world takes our environment's default bodies and control period (EnvParams, EnvConfig).
+    from marladona.config import EnvConfig
+    from marladona.env.params import EnvParams
 
-        limits = bridge.AgentLimits.from_env(EnvParams().replace(dt=cfg.time_scale / 4), substeps=4)
+    substeps = EnvConfig().substeps
+    env = EnvParams().replace(dt=cfg.time_scale / substeps)
+    limits = bridge.AgentLimits.from_env(env, substeps=substeps) if cfg.capabilities == "matched" else None
     model, ptype = bridge.model_for_our_world(
-        agent_radius=0.1,
-        ball_radius=0.05,
-        kick_radius=0.2,
-        ball_damping=0.385,
+        agent_radius=env.agent_radius,
+        ball_radius=env.ball_radius,
+        kick_radius=env.kick_radius,
+        ball_damping=0.5 * (env.ball_damping_min + env.ball_damping_max),
         scales=scales,
         noise=cfg.noise,
         capabilities=cfg.capabilities,

@@ -76,18 +76,28 @@ def _to_host(tree: Any) -> Any:
 
 def save_checkpoint(path: str | os.PathLike, params: Any, config: TrainConfig, iteration: int,
                     train_state: Any | None = None) -> Path:
-    """Write a checkpoint directory at ``path`` (replacing an existing one) and return its path."""
+    """Write a checkpoint directory at ``path`` and return its path.
+
+    An existing checkpoint there is replaced; files of its own that are not the checkpoint's (a README, say) are
+    kept. Any other existing path is refused: a run directory or a folder of other files is never deleted."""
     path = Path(path)
+    if path.exists() and not (path.is_dir() and ((path / _META).is_file() or not any(path.iterdir()))):
+        raise FileExistsError(f"save_checkpoint: {path} exists and is not a checkpoint directory (no {_META}); "
+                              "refusing to replace it: choose another path")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp"))
     try:
         os.chmod(tmp, _DIR_MODE)
+        if path.is_dir():  # the old checkpoint's other files stay with the new one
+            for f in path.iterdir():
+                if f.name not in (_POLICY, _STATE, _META):
+                    (shutil.copytree if f.is_dir() else shutil.copy2)(f, tmp / f.name)
         (tmp / _POLICY).write_bytes(serialization.to_bytes(_to_host(params)))
         if train_state is not None:
             (tmp / _STATE).write_bytes(serialization.to_bytes(_to_host(train_state)))
         meta = {"format": FORMAT_VERSION, "iteration": int(iteration), "config": config_to_dict(config)}
         (tmp / _META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        for f in tmp.iterdir():
+        for f in (tmp / _POLICY, tmp / _META, *([tmp / _STATE] if train_state is not None else [])):
             os.chmod(f, _FILE_MODE)
             with open(f, "rb") as fh:
                 os.fsync(fh.fileno())

@@ -122,6 +122,11 @@ class StageConfig:
         """Stages after stage 0."""
         return len(self.team_size_min)
 
+    def static_shares(self, base: float) -> tuple[float, ...]:
+        """The share of standing red teams in stages 0, 1, ...: ``base`` (TrainConfig.static_share) in stage 0,
+        then ``static_share`` (``base`` in every stage when that is empty). The one statement of the rule."""
+        return (base, *self.static_share) if self.static_share else (base,) * (self.num_stages + 1)
+
     def __post_init__(self) -> None:
         check_range("StageConfig.trigger_win_rate", self.trigger_win_rate, 0.0, 1.0, lo_open=True)
         check_int("StageConfig.window", self.window, 1, 100_000)
@@ -297,7 +302,7 @@ class TrainConfig:
         self.env_params.validate(self.env)
         self.stages.validate(self.env)
         for k in range(self.stages.num_stages + 1):
-            static = self.static_share if k == 0 or not self.stages.static_share else self.stages.static_share[k - 1]
+            static = self.stages.static_shares(self.static_share)[k]
             if static + self.selfplay.share_of(k) > 1.0 + 1e-9:
                 raise ValueError(f"stage {k}: the static share {static} plus SelfPlayConfig.share "
                                  f"{self.selfplay.share_of(k)} exceed 1")

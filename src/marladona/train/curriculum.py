@@ -65,11 +65,12 @@ def _pick(base: Any, values: tuple, stage: jax.Array, config: StageConfig, dtype
 
 
 def stage_static_share(base: float, stage: jax.Array, config: StageConfig) -> float | jax.Array:
-    """The share of static-red games in ``stage``: ``base`` (TrainConfig.static_share) in stage 0, then
-    ``config.static_share`` (``base`` throughout when that is empty)."""
-    if not config.static_share:
+    """The share of static-red games in ``stage`` (:meth:`StageConfig.static_shares`); the Python ``base`` when
+    every stage has it."""
+    shares = config.static_shares(base)
+    if len(set(shares)) == 1:
         return base
-    return _pick(base, config.static_share, stage, config, jnp.float32)
+    return jnp.asarray(shares, jnp.float32)[jnp.clip(stage, 0, config.num_stages)]
 
 
 def window_win_rate(state: StageState) -> jax.Array:

@@ -515,8 +515,7 @@ def make_train_epoch(env: Any, network: ActorCritic, task: Any, config: PPOConfi
     fn = functools.partial(train_epoch, env=env, network=network, task=task, config=config,
                            minibatch_sizes=per_device, axis_name=BATCH_AXIS)
     whole, split = PartitionSpec(), PartitionSpec(BATCH_AXIS)
-    # A task whose state holds per-game arrays says how to lay them out (``shard_spec``); else it is replicated.
-    task_spec = task.shard_spec(split, whole) if hasattr(task, "shard_spec") else whole
+    task_spec = task.shard_spec(split, whole)  # per-game arrays split with the games, the rest replicated
     state_spec = TrainState(params=whole, opt_state=whole, learning_rate=whole, env_state=split, obs=split,
                             key=whole, iteration=whole, task=task_spec)
     mesh = device_mesh(local[:devices])

@@ -52,6 +52,11 @@ class Task(Protocol):
     def minibatch_choice(self, state: Any) -> jax.Array:
         """Index into the minibatch sizes PPO was given (e.g. the current stage), int32 scalar."""
 
+    def shard_spec(self, split: Any, whole: Any) -> Any:
+        """How ``state`` is laid out over the devices of a data-parallel run: a pytree of the state's structure
+        (or one spec for all of it) holding ``split`` for per-game arrays, cut along the games with them, and
+        ``whole`` for replicated ones. A task without per-game arrays returns ``whole``."""
+
 
 @struct.dataclass
 class SoccerTaskState:
@@ -117,9 +122,7 @@ class SoccerTask:
 
     def static_share_of(self, state: SoccerTaskState) -> float | jax.Array:
         """The current stage's share of standing red teams."""
-        if self.stages.static_share:
-            return curriculum.stage_static_share(self.static_share, state.stage.stage, self.stages)
-        return self.static_share
+        return curriculum.stage_static_share(self.static_share, state.stage.stage, self.stages)
 
     def _buffer_shares(self) -> tuple[float, ...]:
         return tuple(self.selfplay.share_of(k) for k in range(self.stages.num_stages + 1))
