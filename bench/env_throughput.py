@@ -63,12 +63,10 @@ shared machine's stalls (one call taking many times longer) do not move."""
 
 
 def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 1,
-                contact_iterations: int | None = None, contact_model: int | None = None,
-                overrides: dict | None = None) -> Callable[[float], float]:
+                contact_iterations: int | None = None, overrides: dict | None = None) -> Callable[[float], float]:
     """Compile and warm up SoccerEnv (3v3) at this batch size, the batch split over ``devices`` XLA CPU devices
     (``marladona.parallel.over_devices``; 1 = the plain call), with ``contact_iterations`` solver iterations per
-    substep and ``EnvParams.contact_model`` ``contact_model`` (defaults: ``EnvConfig``'s, ``EnvParams``'), and
-    the other ``EnvParams`` fields in ``overrides``.
+    substep (default: ``EnvConfig``'s) and the ``EnvParams`` defaults but for ``overrides`` (field: value).
     Returns ``measure(seconds)``: env steps per second over about that much
     wall time (median call), continuing the same games; call it as often as needed."""
     config = marladona.EnvConfig(max_team_size=TEAM)
@@ -76,8 +74,6 @@ def ours_runner(batch: int, scan_length: int, warmup_calls: int, devices: int = 
         config = dataclasses.replace(config, contact_iterations=contact_iterations)
     env = marladona.SoccerEnv(config)
     params = env.default_params.replace(team_size_min=TEAM, team_size_max=TEAM)
-    if contact_model is not None:
-        params = params.replace(contact_model=contact_model)
     if overrides:
         params = params.replace(**overrides)
     num_agents = env.num_agents
@@ -233,7 +229,16 @@ def main() -> None:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"jax {jax.__version__} on {jax.default_backend()}, load average {os.getloadavg()[0]:.2f}, "
           f"ours with {contact_iterations} contact iteration(s) per substep")
-    ours, theirs, one, ratios, model_ratios, param_ratios = {}, {}, {}, {}, [], []
+    ours, theirs, one, ratios = {}, {}, {}, {}
+    # Variants measured beside ours in every round at JSON_BATCH: (label, EnvParams overrides, their ratios).
+    variants = []
+    if args.compare_contact_model is not None:
+        variants.append((f"contact model {args.compare_contact_model}",
+                         {"contact_model": args.compare_contact_model}, []))
+    if overrides:
+        variants.append((" ".join(args.compare_params), overrides, []))
+    model_ratios = variants[0][2] if args.compare_contact_model is not None else []
+    param_ratios = variants[-1][2] if overrides else []
     vmas_missing = args.no_vmas
     print(f"{'env':<6} {'batch':>6} {'env steps/s':>14} {'agent-steps/s':>15}")
     for batch in args.batches:
@@ -241,15 +246,10 @@ def main() -> None:
         run_all = (ours_runner(batch, args.scan_length, args.warmup, devices, contact_iterations)
                    if devices > 1 and batch % devices == 0 else None)
         rounds = args.rounds if batch == JSON_BATCH else 1
-        run_base = None
-        if args.compare_contact_model is not None and batch == JSON_BATCH:
-            base_devices = devices if run_all is not None else 1
-            run_base = ours_runner(batch, args.scan_length, args.warmup, base_devices, contact_iterations,
-                                   args.compare_contact_model)
-        run_params = None
-        if overrides and batch == JSON_BATCH:
-            run_params = ours_runner(batch, args.scan_length, args.warmup, devices if run_all is not None else 1,
-                                     contact_iterations, overrides=overrides)
+        runners = []
+        if batch == JSON_BATCH:
+            runners = [(label, ours_runner(batch, args.scan_length, args.warmup, devices if run_all is not None else 1,
+                                           contact_iterations, over), got) for label, over, got in variants]
         one_r, ours_r, vmas_r = [], [], []
         for rnd in range(rounds):
             tag = f"; round {rnd + 1}/{rounds}" if rounds > 1 else ""
@@ -261,16 +261,11 @@ def main() -> None:
                 ours_r[-1] = run_all(args.seconds)
                 print(f"{'ours':<6} {batch:>6} {ours_r[-1]:>14,.0f} {ours_r[-1] * 2 * TEAM:>15,.0f}   "
                       f"({devices} devices: {ours_r[-1] / one_r[-1]:.2f}x one device{tag})", flush=True)
-            if run_base is not None:
-                base = run_base(args.seconds)
-                model_ratios.append(ours_r[-1] / base)
-                print(f"{'ours':<6} {batch:>6} {base:>14,.0f} {base * 2 * TEAM:>15,.0f}   (contact model "
-                      f"{args.compare_contact_model}: default / it = {model_ratios[-1]:.2f}{tag})", flush=True)
-            if run_params is not None:
-                other = run_params(args.seconds)
-                param_ratios.append(ours_r[-1] / other)
+            for label, run, got in runners:
+                other = run(args.seconds)
+                got.append(ours_r[-1] / other)
                 print(f"{'ours':<6} {batch:>6} {other:>14,.0f} {other * 2 * TEAM:>15,.0f}   "
-                      f"({' '.join(args.compare_params)}: defaults / these = {param_ratios[-1]:.3f}{tag})", flush=True)
+                      f"({label}: defaults / it = {got[-1]:.3f}{tag})", flush=True)
             if vmas_missing:
                 continue
             if args.vmas_in_process:
@@ -309,7 +304,7 @@ def main() -> None:
                       "contact_model": marladona.EnvParams().contact_model,
                       "compared_contact_model": args.compare_contact_model,
                       "contact_model_ratio": round(statistics.median(model_ratios), 3) if model_ratios else None,
-                      "compared_params": {k: v for k, v in overrides.items()} if overrides else None,
+                      "compared_params": overrides or None,
                       "params_ratio": round(statistics.median(param_ratios), 3) if param_ratios else None}))
 
 
@@ -317,7 +312,7 @@ def _parse_overrides(ap: argparse.ArgumentParser, items: list[str] | None) -> di
     """``NAME=VALUE`` items as EnvParams overrides (VALUE: True/False, an int or a float), checked by EnvParams."""
     if not items:
         return {}
-    fields = {f.name: f for f in dataclasses.fields(marladona.EnvParams)}
+    fields = {f.name for f in dataclasses.fields(marladona.EnvParams)}
     out = {}
     for item in items:
         name, sep, text = item.partition("=")

@@ -178,8 +178,8 @@ class EnvParams:
     """A ball over a line respawns this far inside it, at rest (m)."""
     out_respawn_clear: bool = struct.field(pytree_node=False, default=True)
     """Slide a respawned ball along its line to the nearest point clear of the agents and posts
-    (``referee.clear_respawn``); off, it respawns where it crossed, inside an agent standing there, which pushes
-    it out again every substep (the rule before; configurations saved before this field existed load with on)."""
+    (``referee.clear_respawn``). Off: it respawns where it crossed, also inside an agent standing there, which
+    pushes it over the line again every substep. Configurations that do not name this field load with it on."""
     # --- team sizes -------------------------------------------------------------------------------------
     team_size_min: int = 1
     """Fewest active players per team, drawn per game and team at reset."""

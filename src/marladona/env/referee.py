@@ -86,9 +86,8 @@ def clear_respawn(bx: jax.Array, by: jax.Array, along_y: jax.Array, b: Bodies, a
     def free(u):
         return ~held(u).any(0) & (jnp.abs(u) <= lim_u)
 
-    up_ok, down_ok = free(up), free(down)
-    side = jnp.where(up_ok & (~down_ok | (up - u0 <= u0 - down)), up, jnp.where(down_ok, down, u0))
-    u = jnp.where(held(u0).any(0), side, u0)
+    up_ok, down_ok = free(up), free(down)  # a clear u0 is both ends (the sweeps do not move it)
+    u = jnp.where(up_ok & (~down_ok | (up - u0 <= u0 - down)), up, jnp.where(down_ok, down, u0))
     return jnp.where(along_y, v, u), jnp.where(along_y, u, v)
 
 

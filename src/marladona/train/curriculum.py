@@ -70,7 +70,7 @@ def stage_static_share(base: float, stage: jax.Array, config: StageConfig) -> fl
     shares = config.static_shares(base)
     if len(set(shares)) == 1:
         return base
-    return jnp.asarray(shares, jnp.float32)[jnp.clip(stage, 0, config.num_stages)]
+    return _pick(base, shares[1:], stage, config, jnp.float32)
 
 
 def window_win_rate(state: StageState) -> jax.Array:
