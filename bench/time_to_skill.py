@@ -126,6 +126,8 @@ def main() -> None:
                     help="KL target of the adaptive schedule (PPOConfig.desired_kl)")
     ap.add_argument("--entropy-coef", type=float, default=TrainConfig().ppo.entropy_coef,
                     help="weight of the entropy bonus (PPOConfig.entropy_coef)")
+    ap.add_argument("--saturation-coef", type=float, default=TrainConfig().ppo.saturation_coef,
+                    help="weight of the penalty on actor logits below the floor (PPOConfig.saturation_coef; 0: off)")
     ap.add_argument("--team-sizes", type=int, nargs=2, metavar=("MIN", "MAX"),
                     default=(TrainConfig().env_params.team_size_min, TrainConfig().env_params.team_size_max),
                     help="range of the players per team drawn for the training games (EnvParams.team_size_min/max; "
@@ -182,6 +184,7 @@ def main() -> None:
                          initial_field_level=levels[0], initial_ball_level=levels[1],
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs,
                                                  learning_rate=args.learning_rate, entropy_coef=args.entropy_coef,
+                                                 saturation_coef=args.saturation_coef,
                                                  lr_schedule=args.lr_schedule, desired_kl=args.desired_kl),
                          env_params=TrainConfig().env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],

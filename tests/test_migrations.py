@@ -130,3 +130,13 @@ def test_format3_configs_started_from_drawn_parameters_in_stage_0():
     old = {k: v for k, v in fresh.items() if k not in ("init_from", "initial_stage")}
     loaded = migrations.config_from_saved(old, 3)
     assert (loaded.init_from, loaded.initial_stage) == (None, 0)
+
+
+def test_format4_configs_trained_without_the_saturation_penalty():
+    fresh = config_to_dict(TrainConfig())
+    assert TrainConfig().ppo.saturation_coef > 0
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).ppo == TrainConfig().ppo
+    old = {**fresh, "ppo": {k: v for k, v in fresh["ppo"].items() if k not in ("saturation_coef", "logit_floor")}}
+    loaded = migrations.config_from_saved(old, 4)
+    assert loaded.ppo.saturation_coef == 0.0 and loaded.ppo.logit_floor == TrainConfig().ppo.logit_floor
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1").config.ppo.saturation_coef == 0.0

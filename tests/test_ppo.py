@@ -3,6 +3,7 @@ gradients and masking of the update."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import jax
@@ -65,10 +66,17 @@ def test_gae_broadcasts_done_over_agents():
 # ---------------------------------------------------------------------------------------------------------
 # PPO loss with a fake network whose outputs are read from the observation, so every number is known.
 class FakeNetwork:
-    """distribution: Beta(obs["alpha"] * params["a"], obs["beta"]); value: obs * params["v"]."""
+    """distribution: Beta(obs["alpha"] * params["a"], obs["beta"]) (its logits are the concentrations, the link is
+    the identity); value: obs * params["v"]."""
+
+    def logits(self, params, obs):
+        return jnp.concatenate([obs["alpha"] * params["a"], obs["beta"]], -1)
+
+    def beta_from_logits(self, z):
+        return Beta(z[..., :1], z[..., 1:])
 
     def distribution(self, params, obs):
-        return Beta(obs["alpha"] * params["a"], obs["beta"])
+        return self.beta_from_logits(self.logits(params, obs))
 
     def value(self, params, obs):
         return obs * params["v"]
@@ -110,6 +118,7 @@ def test_ppo_loss_hand_computed():
     assert float(aux["entropy"]) == pytest.approx(entropy, rel=1e-4)
     assert float(loss) == pytest.approx(-1.1 + 1.345 - 0.003 * entropy, rel=1e-5)
     assert float(aux["clip_fraction"]) == pytest.approx(1.0)  # both |ratio - 1| > 0.2
+    assert float(aux["saturation"]) == 0.0 and float(aux["saturated_fraction"]) == 0.0  # logits >= 1 > floor
 
     def kl(i):
         p, q = _scipy_beta(old_alpha[i, 0], old_beta[i, 0]), _scipy_beta(alpha[i, 0], beta[i, 0])
@@ -160,6 +169,33 @@ def _real_batch(size, p_active=0.6, seed=0):
                       advantage=jax.random.normal(jax.random.PRNGKey(seed + 4), (size,)) * mask,
                       returns=jax.random.normal(jax.random.PRNGKey(seed + 5), (size,)), mask=mask)
     return net, params, batch
+
+
+def test_saturation_penalty_brings_back_logits_of_a_flat_beta():
+    """Actor logits far below the floor (every Beta flat: alpha = beta = 1, mean action 0) get no gradient from
+    the surrogate or the entropy (softplus's slope vanishes there); the saturation penalty gives each logit
+    ``-coef`` (below the floor only), which a descent step turns into a rise, and is off with ``saturation_coef`` 0."""
+    net, params, batch = _real_batch(64)
+    head = params["actor"]["head"]
+    flat = {**params, "actor": {**params["actor"], "head": {"kernel": jnp.zeros_like(head["kernel"]),
+                                                             "bias": jnp.full_like(head["bias"], -12.0)}}}
+    dist = net.distribution(flat, batch.actor_obs)
+    np.testing.assert_allclose(np.asarray(dist.mean()), 0.0, atol=1e-5)  # flat: the agent stands still
+    batch = batch.replace(alpha=dist.alpha, beta=dist.beta, log_prob=dist.log_prob_sum(batch.action))
+
+    def bias_grad(config):
+        grad = jax.grad(lambda p: ppo.ppo_loss(p, batch, network=net, config=config)[0])(flat)
+        return np.asarray(grad["actor"]["head"]["bias"])
+
+    config = PPOConfig(saturation_coef=1e-3, logit_floor=-3.0)
+    _, aux = ppo.ppo_loss(flat, batch, network=net, config=config)
+    assert float(aux["saturation"]) == pytest.approx(10 * 9.0, rel=1e-5)  # 10 logits, each 9 below
+    assert float(aux["saturated_fraction"]) == pytest.approx(1.0)
+    without = bias_grad(PPOConfig(saturation_coef=0.0, entropy_coef=0.003))
+    assert np.abs(without).max() < 1e-4  # dead: the surrogate and the entropy no longer reach the logits
+    np.testing.assert_allclose(bias_grad(config), -1e-3, rtol=1e-2)  # the penalty lifts every logit
+    np.testing.assert_allclose(bias_grad(dataclasses.replace(config, logit_floor=-13.0)), 0.0, atol=1e-4)
+    assert float(ppo.ppo_loss(params, batch, network=net, config=config)[1]["saturation"]) == 0.0  # fresh net
 
 
 def test_chunked_gradient_equals_single_pass():

@@ -9,7 +9,11 @@ concatenated with the local observation and fed to an MLP.
   ``alpha, beta = softplus(z) + 1``.
   This departs from the public code, which uses a plain softplus: with the ``+ 1`` every Beta is unimodal (or
   flat) with a bounded density, so log-probabilities and entropies stay finite at the action bounds and the
-  policy cannot collapse onto an edge of [-1, 1] with an unbounded density.
+  policy cannot collapse onto an edge of [-1, 1] with an unbounded density. The price: the flat ``Beta(1, 1)``,
+  the family's entropy maximum, lies at ``z -> -inf``, where softplus's gradient ``sigmoid(z)`` vanishes. Logits
+  that drift there (pushed by the entropy bonus, or by advantages that give no direction) stop learning, and the
+  mean action of a flat Beta is 0: in deterministic play the agent stands still. PPO's saturation penalty
+  (``PPOConfig.saturation_coef``, ``logit_floor``) keeps ``z`` above a floor where the gradient lives.
 * **Critic**: the same architecture with one output (the value) on the critic observation (CTDE: the critic
   sees the noise-free observation; the actor sees its own noisy one).
 * **Encoders are not shared between actor and critic** (the public code shares one): the value loss, whose
@@ -158,11 +162,19 @@ class ActorCritic:
         return {"actor": self.actor_net.init(key_actor, *_fields(obs))["params"],
                 "critic": self.critic_net.init(key_critic, *_fields(obs))["params"]}
 
-    def distribution(self, params: dict[str, Any], obs: EntityObs) -> Beta:
-        """Action distribution ``Beta(alpha, beta)`` with ``alpha, beta >= 1``, each ``[..., action_size]``."""
-        z = self.actor_net.apply({"params": params["actor"]}, *_fields(obs))
+    def logits(self, params: dict[str, Any], obs: EntityObs) -> jax.Array:
+        """The actor's outputs ``z [..., 2 * action_size]`` before the link: ``alpha = softplus(z[..., :D]) + 1``,
+        ``beta = softplus(z[..., D:]) + 1`` (``D = action_size``)."""
+        return self.actor_net.apply({"params": params["actor"]}, *_fields(obs))
+
+    def beta_from_logits(self, z: jax.Array) -> Beta:
+        """``Beta(softplus(z) + 1)`` split into ``alpha`` and ``beta`` (see :meth:`logits`)."""
         conc = jax.nn.softplus(z) + 1.0
         return Beta(alpha=conc[..., :self.action_size], beta=conc[..., self.action_size:])
+
+    def distribution(self, params: dict[str, Any], obs: EntityObs) -> Beta:
+        """Action distribution ``Beta(alpha, beta)`` with ``alpha, beta >= 1``, each ``[..., action_size]``."""
+        return self.beta_from_logits(self.logits(params, obs))
 
     def value(self, params: dict[str, Any], obs: EntityObs) -> jax.Array:
         """State value ``[...]`` from the critic observation."""

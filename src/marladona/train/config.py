@@ -39,6 +39,14 @@ class PPOConfig:
     """Weight of the value loss."""
     entropy_coef: float = 0.003
     """Weight of the entropy bonus (joint entropy of the 5 action Betas)."""
+    saturation_coef: float = 0.01
+    """Weight of the saturation penalty ``mean(sum(relu(logit_floor - z)))`` over the actor's logits ``z``
+    (``alpha, beta = softplus(z) + 1``). Below the floor softplus's slope vanishes: a Beta there goes flat (both
+    logits low: mean action 0, an agent that stands still in deterministic play) or sticks to an edge, and
+    learns nothing more. The penalty's gradient, ``-saturation_coef`` on every logit below the floor and 0
+    above, brings such logits back at a bounded pace however far they drifted. 0 turns it off."""
+    logit_floor: float = -3.0
+    """Logit below which the saturation penalty acts (softplus(-3) = 0.049: concentration 1.049, slope 0.047)."""
     learning_rate: float = 1e-3
     """Initial Adam learning rate (adapted from the KL when lr_schedule is 'adaptive')."""
     lr_schedule: Literal["adaptive", "fixed"] = "adaptive"
@@ -72,6 +80,8 @@ class PPOConfig:
         check_range("PPOConfig.clip_ratio", self.clip_ratio, 0.0, 1.0, lo_open=True)
         check_range("PPOConfig.value_loss_coef", self.value_loss_coef, 0.0, None)
         check_range("PPOConfig.entropy_coef", self.entropy_coef, 0.0, None)
+        check_range("PPOConfig.saturation_coef", self.saturation_coef, 0.0, None)
+        check_range("PPOConfig.logit_floor", self.logit_floor, -50.0, 50.0)
         check_range("PPOConfig.learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         if self.lr_schedule not in ("adaptive", "fixed"):
             raise ValueError(f"PPOConfig.lr_schedule={self.lr_schedule!r} must be 'adaptive' or 'fixed'")

@@ -20,6 +20,8 @@ Versions:
    ``ball_solver_steps`` and ``wall_solver_mass``. Every earlier run was trained with contact model 1.
 4. The config says how a fresh run starts: ``init_from`` (a checkpoint's parameters, or none) and
    ``initial_stage``. Every earlier run started from drawn parameters in stage 0.
+5. PPO has the saturation penalty (``ppo.saturation_coef``, ``ppo.logit_floor``). Every earlier run trained
+   without it (``saturation_coef`` 0).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -69,6 +71,14 @@ def config_v3_to_v4(config: dict[str, Any]) -> dict[str, Any]:
     return {"init_from": None, "initial_stage": 0, **config}
 
 
+def config_v4_to_v5(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 4 to 5: runs of versions 1 to 4 trained without the saturation penalty."""
+    ppo = config.get("ppo")
+    if not isinstance(ppo, dict):
+        return config
+    return {**config, "ppo": {"saturation_coef": 0.0, **ppo}}
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -97,12 +107,18 @@ def state_v3_to_v4(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return state
 
 
+def state_v4_to_v5(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 4 to 5: the training state is unchanged (only the config gained the saturation penalty)."""
+    return state
+
+
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
-                                                                          3: config_v3_to_v4}
+                                                                          3: config_v3_to_v4, 4: config_v4_to_v5}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
                                                                                          2: state_v2_to_v3,
-                                                                                         3: state_v3_to_v4}
+                                                                                         3: state_v3_to_v4,
+                                                                                         4: state_v4_to_v5}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 

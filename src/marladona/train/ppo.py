@@ -6,7 +6,8 @@ The pieces are small top-level functions, each testable alone:
   opponents act as the task says; stores the trainee's transitions and sums the task's step statistics.
 * :func:`compute_gae`: GAE that bootstraps on truncation (from the value of ``info["final_obs"]``) and not on
   termination.
-* :func:`ppo_loss`: clipped surrogate + clipped value loss - entropy bonus, masked to active agents.
+* :func:`ppo_loss`: clipped surrogate + clipped value loss - entropy bonus + saturation penalty, masked to active
+  agents.
 * :func:`update_minibatch` / :func:`update_epoch`: one Adam step (learning rate adapted from the minibatch's KL
   first, rsl_rl's rule) / one pass over the shuffled minibatches.
 * :func:`train_epoch`: rollout, GAE and all update epochs; :func:`make_train_epoch` jits it into one XLA program.
@@ -215,12 +216,14 @@ def ppo_loss(params: Params, batch: Batch, *, network: ActorCritic, config: PPOC
              kl_norm: jax.Array | None = None) -> tuple[jax.Array, dict[str, jax.Array]]:
     """rsl_rl's PPO loss on a minibatch, weighted by ``batch.mask``.
 
-    ``loss = surrogate + value_loss_coef * value_loss - entropy_coef * entropy`` where, with
-    ``ratio = exp(log_prob - old_log_prob)`` and advantage ``A``:
+    ``loss = surrogate + value_loss_coef * value_loss - entropy_coef * entropy + saturation_coef * saturation``
+    where, with ``ratio = exp(log_prob - old_log_prob)`` and advantage ``A``:
     ``surrogate = mean(max(-A ratio, -A clip(ratio, 1 - c, 1 + c)))``,
     ``value_loss = mean(max((V - R)^2, (V_old + clip(V - V_old, -c, c) - R)^2))`` (``mean((V - R)^2)`` when
-    unclipped) and ``entropy`` the mean joint entropy. ``aux`` holds the three terms, ``kl`` (mean
-    KL(old || new) weighted by ``kl_weight``, default the mask) and ``clip_fraction``.
+    unclipped), ``entropy`` the mean joint entropy and ``saturation = mean(sum(relu(logit_floor - z)))``
+    over the actor's logits ``z`` (:meth:`ActorCritic.logits`). ``aux`` holds the four terms, ``kl`` (mean
+    KL(old || new) weighted by ``kl_weight``, default the mask), ``clip_fraction`` and ``saturated_fraction``
+    (the share of logits below the floor).
 
     Means are weighted sums divided by ``norm`` (``kl_norm`` for the KL), by default this batch's total weight.
     Passing a whole minibatch's totals makes the losses of its chunks add up to the minibatch loss, which is
@@ -232,7 +235,8 @@ def ppo_loss(params: Params, batch: Batch, *, network: ActorCritic, config: PPOC
     kl_norm = jnp.maximum(jnp.sum(kl_w), 1.0) if kl_norm is None else kl_norm
     mean = lambda x: jnp.sum(x * w) / norm
 
-    dist = network.distribution(params, batch.actor_obs)
+    logits = network.logits(params, batch.actor_obs)
+    dist = network.beta_from_logits(logits)
     ratio = jnp.exp(dist.log_prob_sum(batch.action) - batch.log_prob)
     clipped_ratio = jnp.clip(ratio, 1.0 - config.clip_ratio, 1.0 + config.clip_ratio)
     surrogate = mean(jnp.maximum(-batch.advantage * ratio, -batch.advantage * clipped_ratio))
@@ -245,7 +249,9 @@ def ppo_loss(params: Params, batch: Batch, *, network: ActorCritic, config: PPOC
     value_loss = mean(value_error)
 
     entropy = mean(dist.entropy_sum())
-    loss = surrogate + config.value_loss_coef * value_loss - config.entropy_coef * entropy
+    saturation = mean(jnp.sum(jax.nn.relu(config.logit_floor - logits), -1))
+    loss = (surrogate + config.value_loss_coef * value_loss - config.entropy_coef * entropy
+            + config.saturation_coef * saturation)
     kl = jax.lax.stop_gradient(Beta(batch.alpha, batch.beta).kl_sum(dist))
     aux = {
         "surrogate": surrogate,
@@ -253,6 +259,8 @@ def ppo_loss(params: Params, batch: Batch, *, network: ActorCritic, config: PPOC
         "entropy": entropy,
         "kl": jnp.sum(kl * kl_w) / kl_norm,
         "clip_fraction": mean((jnp.abs(ratio - 1.0) > config.clip_ratio).astype(jnp.float32)),
+        "saturation": saturation,
+        "saturated_fraction": mean(jnp.mean((logits < config.logit_floor).astype(jnp.float32), -1)),
     }
     return loss, aux
 
@@ -384,7 +392,8 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
     return params, opt_state, learning_rate, aux
 
 
-_AUX_KEYS = ("surrogate", "value", "entropy", "kl", "clip_fraction", "total", "grad_norm", "samples")
+_AUX_KEYS = ("surrogate", "value", "entropy", "kl", "clip_fraction", "saturation", "saturated_fraction", "total",
+             "grad_norm", "samples")
 
 
 def make_batch(transitions: Transitions, config: PPOConfig, axis_name: str | None = None) -> Batch:
