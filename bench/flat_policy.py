@@ -34,10 +34,9 @@ import numpy as np
 
 from marladona.env.layout import ACTION_LAYOUT, layout_slices
 from marladona.env.soccer import SoccerEnv
-from marladona.evaluate.scenarios import SCENARIOS, PlayConfig, parse_scenarios, play_env
+from marladona.evaluate.games import probe_games
+from marladona.evaluate.scenarios import SCENARIOS, parse_scenarios
 from marladona.policy.gee import ActorCritic
-from marladona.policy.interface import join_teams
-from marladona.train.adversary import get_adversary
 from marladona.train.checkpoint import load_checkpoint
 
 _ACTION = layout_slices(ACTION_LAYOUT)
@@ -51,40 +50,24 @@ def flat_mask(dist, threshold: float) -> jax.Array:
     return jnp.all(conc < threshold, axis=-1)
 
 
+@functools.cache
+def _flat_probe(threshold: float):
+    """A :data:`marladona.evaluate.games.Probe`: flat and counted blue agent-steps of each step (one function
+    object per threshold, so that the game loop compiles once per threshold)."""
+
+    def probe(dist, state, finished):
+        counted = state.active[:, :dist.alpha.shape[1]] & ~finished[:, None]
+        return jnp.sum(flat_mask(dist, threshold) & counted), jnp.sum(counted)
+
+    return probe
+
+
 def env_share(params, config, opponent: str, scenario: str, games: int, seed: int, threshold: float) -> float:
-    """Flat share of blue's active agent-steps in ``games`` deterministic games against ``opponent``."""
-    size = config.env.max_team_size
-    env_cfg, env_params = play_env(config.env, config.env_params, size, SCENARIOS[scenario], PlayConfig())
-    env = SoccerEnv(env_cfg)
-    net = ActorCritic(config.network)
-    bot = get_adversary("bot") if opponent == "bot" else None
-    level = env_params.field_level_max
-    nb = env.num_agents // 2
-
-    @jax.jit
-    def run(key):
-        key_reset, key_run = jax.random.split(key)
-        state, obs = env.reset(jax.random.split(key_reset, games), env_params,
-                               field_level=jnp.full((games,), level, jnp.int32),
-                               ball_level=jnp.full((games,), env_params.ball_level_max, jnp.int32),
-                               team_size=jnp.full((games, 2), size, jnp.int32))
-
-        def step(carry, key_step):
-            state, obs, done = carry
-            dist = net.distribution(params, jax.tree.map(lambda x: x[:, :nb], obs.actor))
-            counted = state.active[:, :nb] & ~done[:, None]
-            flat = flat_mask(dist, threshold) & counted
-            key_red, key_env = jax.random.split(key_step)
-            red = bot(key_red, obs.actor, env_params) if bot else net.deterministic_action(params, obs.actor)
-            state, obs, _, term, trunc, _ = env.step(jax.random.split(key_env, games), state,
-                                                     join_teams(dist.mean(), red), env_params)
-            return (state, obs, done | term | trunc), (jnp.sum(flat), jnp.sum(counted))
-
-        _, (flat, counted) = jax.lax.scan(step, (state, obs, jnp.zeros((games,), bool)),
-                                          jax.random.split(key_run, env.max_steps(env_params)))
-        return jnp.sum(flat) / jnp.maximum(jnp.sum(counted), 1)
-
-    return float(run(jax.random.PRNGKey(seed)))
+    """Flat share of blue's active agent-steps in ``games`` deterministic games against ``opponent`` (the
+    games of :func:`marladona.evaluate.games.play_games`)."""
+    _, (flat, counted) = probe_games(params, config, _flat_probe(threshold), opponent=opponent, games=games,
+                                     seed=seed, scenario=SCENARIOS[scenario])
+    return float(np.sum(flat) / max(int(np.sum(counted)), 1))
 
 
 def _first(n: int, x: jax.Array) -> jax.Array:

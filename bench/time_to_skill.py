@@ -25,6 +25,7 @@ from pathlib import Path
 
 import marladona.parallel as par
 from marladona.evaluate.games import evaluate_policy
+from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train.config import StageConfig, TrainConfig
 from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
@@ -139,6 +140,10 @@ def main() -> None:
                          "the time to fine-tune it")
     ap.add_argument("--initial-stage", type=int, default=0,
                     help="curriculum stage the run starts in (TrainConfig.initial_stage)")
+    ap.add_argument("--sim2d-level", action="store_true",
+                    help="add a top field level with the Sim2D pitch's length and goal (5.53 m, goal 0.74 m; "
+                         "EnvParams.with_top_level): the curriculum's top, the training evaluations' field and "
+                         "the geometry of the games against Sim2D teams")
     ap.add_argument("--initial-levels", choices=("default", "drawn", "top"), default="default",
                     help="first field and ball-spawn levels of the games: TrainConfig.initial_field_level / "
                          "initial_ball_level, drawn per game from the params' ranges, or the top levels (the full "
@@ -176,6 +181,9 @@ def main() -> None:
         static_share = args.static_share
         stage_config = dataclasses.replace(stage_config, static_share=(args.static_share,) * stage_config.num_stages)
     env_params = TrainConfig().env_params
+    if args.sim2d_level:
+        length, _, goal = Scales().field()
+        env_params = env_params.with_top_level(length, goal)
     levels = {"default": (TrainConfig().initial_field_level, TrainConfig().initial_ball_level),
               "drawn": (None, None), "top": (env_params.field_level_max, env_params.ball_level_max)}[initial]
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
@@ -186,7 +194,7 @@ def main() -> None:
                                                  learning_rate=args.learning_rate, entropy_coef=args.entropy_coef,
                                                  saturation_coef=args.saturation_coef,
                                                  lr_schedule=args.lr_schedule, desired_kl=args.desired_kl),
-                         env_params=TrainConfig().env_params.replace(
+                         env_params=env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1]),
                          stages=stage_config,

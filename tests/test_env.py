@@ -156,6 +156,43 @@ def test_params_and_config_validation_name_field_value_range(env3):
     assert env3.default_params.validate(env3.config) is not None
 
 
+def test_a_top_level_with_the_sim2d_pitch_is_the_field_of_reset_and_goals(env3):
+    """``with_top_level`` appends a level (here the Sim2D pitch at our scale) that becomes the curriculum's top:
+    games reset on it have its length, and a shot between its narrower posts scores while one just outside
+    them, which scores at level 3, does not."""
+    from marladona.sim2d.bridge import Scales
+
+    length, width, goal = Scales().field()
+    assert (length, width, goal) == pytest.approx((105 / 19, 68 / 19, 14.02 / 19))
+    base = env3.default_params
+    params = base.with_top_level(length, goal).validate(env3.config)
+    assert params.num_levels == base.num_levels + 1 and params.field_level_max == base.num_levels
+    assert params.field_lengths[:-1] == base.field_lengths and params.goal_widths[-1] == pytest.approx(goal)
+    assert params.field_width == base.field_width
+    top = params.field_level_max
+    state, _ = env3.reset(keys(2), params, field_level=jnp.full((2,), top, jnp.int32))
+    half_length, _, half_goal = (np.asarray(g) for g in env3.geometry(state.field_level, params))
+    np.testing.assert_allclose(half_length, length / 2, rtol=1e-6)
+    np.testing.assert_allclose(half_goal, goal / 2, rtol=1e-6)
+    with pytest.raises(ValueError, match=r"EnvParams.goal_widths\[4\]"):
+        base.with_top_level(length, 2 * base.field_width).validate(env3.config)
+    # a ball rolling over the goal line at y = 0.42 m: inside level 3's goal (0.48 m), outside the Sim2D one
+    goals = {}
+    for level in (top - 1, top):
+        hl = params.field_lengths[level] / 2
+        pose = np.array([[-1.0, 1.5, 0], [-1.5, 1.5, 0], [-2.0, 1.5, 0], [1.0, -1.5, 0], [1.5, -1.5, 0],
+                         [0.5, -1.5, 0]], np.float32)
+        st = env3.make_state(pose[None], np.array([[hl - 0.1, 0.42]], np.float32), [[3, 3]], field_level=level,
+                             ball_vel=np.array([[2.0, 0.0]], np.float32), params=params)
+        goals[level] = 0
+        for _ in range(10):
+            st, _, _, term, _, info = env3.step(keys(1), st, jnp.zeros((1, 6, ACTION_SIZE)), params)
+            if bool(term[0]):
+                goals[level] = int(np.asarray(info["episode"].score)[0, 0])
+                break
+    assert goals == {top - 1: 1, top: 0}
+
+
 # --------------------------------------------------------------------------------------------------------
 # Rules and rewards
 # --------------------------------------------------------------------------------------------------------

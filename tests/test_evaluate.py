@@ -206,3 +206,52 @@ def test_league_rates_round_robin_games_and_keeps_them(tmp_path):
     assert record["seed"] == 1 and again["ratings"]["a"]["games"] == 10
     assert again["ratings"]["a"]["sigma"] < before  # new games make the rating surer
     assert win_probability(again, "a", "bot") > 0.5
+
+
+def _blue_agents_in_play(dist, state, finished):
+    """A probe: per game, blue's active agents in each step before the game ended, and their mean actions."""
+    blue = dist.alpha.shape[1]
+    return jnp.sum(state.active[:, :blue] & ~finished[:, None], axis=1), dist.mean()
+
+
+def test_probe_games_reads_every_step_of_the_same_games():
+    """``probe_games`` plays ``play_games``' games and hands the probe each step's state and distribution."""
+    from marladona.evaluate.games import play_games, probe_games
+    from marladona.train.checkpoint import load_checkpoint
+
+    params, config = load_checkpoint("pretrained/3v3")
+    kw = dict(opponent="bot", games=4, seed=3, scenario=SCENARIOS["offensive"])
+    played = play_games(params, config, **kw)
+    probed, (in_play, mean) = probe_games(params, config, _blue_agents_in_play, **kw)
+    for field in ("goals", "duration_s", "passes", "ownership"):
+        np.testing.assert_array_equal(getattr(probed, field), getattr(played, field))
+    steps = np.rint(played.duration_s / SoccerEnv(config.env).control_dt(config.env_params)).astype(int)
+    assert in_play.shape == (mean.shape[0], 4) and mean.shape[1:3] == (4, 3)
+    # three blue agents in play at each step until the game ends, none after it
+    np.testing.assert_array_equal(in_play.sum(axis=0), 3 * steps)
+    assert set(np.unique(in_play)) <= {0, 3}
+    assert np.isfinite(mean).all() and np.abs(mean).max() > 0.1  # the agents move
+
+
+def test_evaluate_on_the_sim2d_pitch_plays_its_narrower_goal(monkeypatch, capsys):
+    """``--sim2d-pitch`` plays on a level above the checkpoint's with the Sim2D pitch's length and goal, and
+    refuses ``--field-level`` with it."""
+    import marladona.evaluate.report as report_mod
+    from marladona.cli import main
+    from marladona.sim2d.bridge import Scales
+
+    seen = []
+    real = report_mod.play_games
+    monkeypatch.setattr(report_mod, "play_games", lambda p, c, **k: seen.append((c.env_params, k["field_level"]))
+                        or real(p, c, **k))
+    assert main(["evaluate", "--checkpoint", "pretrained/3v3", "--games", "2", "--json", "--sim2d-pitch"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["sim2d_pitch"] is True and line["games"] == 2
+    (env_params, level), = seen
+    length, _, goal = Scales().field()
+    assert level is None and env_params.field_level_max == env_params.num_levels - 1
+    assert env_params.field_lengths[-1] == pytest.approx(length) and env_params.goal_widths[-1] == pytest.approx(goal)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["evaluate", "--checkpoint", "pretrained/3v3", "--sim2d-pitch", "--field-level", "3"])
+    assert exit_info.value.code == 2
+    assert "sim2d_pitch and field_level=3 exclude each other" in " ".join(capsys.readouterr().err.split())

@@ -48,6 +48,10 @@ class EvaluateArgs:
     """Field level (default: the highest level of the training configuration)."""
     team_size: int | None = None
     """Players per team, 1..11 (default: the trained maximum team size)."""
+    sim2d_pitch: bool = False
+    """Play the games against our adversaries on the Sim2D pitch's length and goal at our scale (5.53 m, goal
+    0.74 m; a field level above the checkpoint's, EnvParams.with_top_level) instead of --field-level: what
+    the team meets against Sim2D teams."""
     sim2d_team_cmd: str = ""
     """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
     sim2d_games: int | None = None
@@ -73,6 +77,9 @@ class EvaluateArgs:
             raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
         if "sim2d" in [o.strip() for o in self.opponents.split(",")] and not self.sim2d_team_cmd.strip():
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
+        if self.sim2d_pitch and self.field_level is not None:
+            raise ValueError(f"EvaluateArgs.sim2d_pitch and field_level={self.field_level} exclude each other: "
+                             f"the Sim2D pitch is a field level of its own")
         if self.sim2d_record and not self.out:
             raise ValueError("EvaluateArgs.sim2d_record needs --out (the directory the games are written to)")
 
@@ -143,7 +150,8 @@ def _evaluate(argv: list[str]) -> int:
             started[0] += 1
 
         report = run_evaluation(args.checkpoint, scenarios, opponents, team_size=args.team_size, games=args.games,
-                                seed=args.seed, field_level=args.field_level, sim2d_team_cmd=args.sim2d_team_cmd,
+                                seed=args.seed, field_level=args.field_level, sim2d_pitch=args.sim2d_pitch,
+                                sim2d_team_cmd=args.sim2d_team_cmd,
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
                                 play=args.play, progress=progress)
@@ -153,7 +161,8 @@ def _evaluate(argv: list[str]) -> int:
         cells = report["cells"]
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
         line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
-                    play=report["play"], cells=cells)
+                    field_level=report["field_level"], sim2d_pitch=report["sim2d_pitch"], play=report["play"],
+                    cells=cells)
         print(json.dumps(line))
     else:
         print(markdown_table(report), end="")

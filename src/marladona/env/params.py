@@ -247,6 +247,15 @@ class EnvParams:
     def num_levels(self) -> int:
         return len(self.field_lengths)
 
+    def with_top_level(self, field_length: float, goal_width: float) -> EnvParams:
+        """These params with one more field level above the others, ``field_length`` long with a goal
+        ``goal_width`` wide (between the post centres, m), which becomes ``field_level_max`` (for instance the
+        Sim2D pitch, :meth:`marladona.sim2d.bridge.Scales.field`). ``field_width`` is shared by all levels and
+        stays as it is. Checked by :meth:`validate`."""
+        return self.replace(field_lengths=(*self.field_lengths, float(field_length)),
+                            goal_widths=(*self.goal_widths, float(goal_width)),
+                            field_level_max=len(self.field_lengths))
+
     def validate(self, config: EnvConfig) -> EnvParams:
         """Check every value (Python values only; skipped for traced params). Returns ``self``."""
         if len(self.goal_widths) != len(self.field_lengths):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -87,10 +88,16 @@ def _red_actions(key, obs, red_params, env_params, red_network, adversary):
     return adversary(key, obs.actor, env_params)
 
 
-@functools.partial(jax.jit, static_argnames=("env", "network", "red_network", "adversary", "num_steps", "record"))
+Probe = Callable[[Any, Any, jax.Array], Any]
+"""``probe(dist, state, finished) -> pytree``: what :func:`probe_games` reads at every step, from blue's action
+distribution (``[B, blue agents, action_size]``), the state before the step and the ``[B]`` games already over."""
+
+
+@functools.partial(jax.jit, static_argnames=("env", "network", "red_network", "adversary", "num_steps", "record",
+                                             "probe"))
 def _play(key_games: jax.Array, params: Any, red_params: Any, env_params: Any, team_size: jax.Array,
           field_level: jax.Array, *, env: SoccerEnv, network: ActorCritic, red_network: ActorCritic | None,
-          adversary: Any, num_steps: int, record: bool):
+          adversary: Any, num_steps: int, record: bool, probe: Probe | None = None):
     num_games = team_size.shape[0]
     num_blue = env.num_agents // 2
     key_reset, key_run = jax.random.split(key_games)
@@ -104,20 +111,22 @@ def _play(key_games: jax.Array, params: Any, red_params: Any, env_params: Any, t
     def step(carry, key_step):
         state, obs, finished, stats = carry
         key_adversary, key_env = jax.random.split(key_step)
-        blue = network.deterministic_action(params, jax.tree.map(lambda x: x[:, :num_blue], obs.actor))
+        dist = network.distribution(params, jax.tree.map(lambda x: x[:, :num_blue], obs.actor))
+        probed = None if probe is None else probe(dist, state, finished)
+        blue = dist.mean()  # ActorCritic.deterministic_action
         red = _red_actions(key_adversary, obs, red_params, env_params, red_network, adversary)
         state, obs, _, terminated, truncated, info = env.step(
             jax.random.split(key_env, num_games), state, join_teams(blue, red), env_params)
         first = (terminated | truncated) & ~finished
         stats = jax.tree.map(lambda new, old: jnp.where(first.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
                              info["episode"], stats)
-        return (state, obs, finished | first, stats), (frame(state) if record else None)
+        return (state, obs, finished | first, stats), (frame(state) if record else None, probed)
 
     init = (state, obs, jnp.zeros((num_games,), bool), state.stats)
-    (_, _, finished, stats), frames = jax.lax.scan(step, init, jax.random.split(key_run, num_steps))
+    (_, _, finished, stats), (frames, probed) = jax.lax.scan(step, init, jax.random.split(key_run, num_steps))
     if record:
         frames = jax.tree.map(lambda f, x: jnp.concatenate([f[None], x]), frame(state), frames)
-    return finished, stats, frames, state.active, jnp.stack(env.geometry(field_level, env_params), -1)
+    return finished, stats, frames, state.active, jnp.stack(env.geometry(field_level, env_params), -1), probed
 
 
 def _setup(config: TrainConfig, team_size: int | None, scenario: Scenario | None, field_level: int | None,
@@ -132,7 +141,7 @@ def _setup(config: TrainConfig, team_size: int | None, scenario: Scenario | None
 
 def _run(params: Any, config: TrainConfig, opponent: str | Opponent, games: int, seed: int,
          field_level: int | None, team_size: int | None, scenario: Scenario | None, play: PlayConfig,
-         record: bool, red_params: Any = None, red_config: TrainConfig | None = None):
+         record: bool, red_params: Any = None, red_config: TrainConfig | None = None, probe: Probe | None = None):
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
     opp = opponent if isinstance(opponent, Opponent) else parse_opponents(opponent)[0]
@@ -149,14 +158,17 @@ def _run(params: Any, config: TrainConfig, opponent: str | Opponent, games: int,
     if opp.kind == "checkpoint":
         red_params = params if red_params is None else red_params
         red_network = ActorCritic((red_config or config).network)
-    finished, stats, frames, active, field = _play(
+    finished, stats, frames, active, field, probed = _play(
         jax.random.PRNGKey(seed), params, red_params, env_params, jnp.full((games, 2), size, jnp.int32),
         jnp.full((games,), level, jnp.int32), env=env, network=ActorCritic(config.network),
-        red_network=red_network, adversary=adversary, num_steps=env.max_steps(env_params) + 1, record=record)
+        red_network=red_network, adversary=adversary, num_steps=env.max_steps(env_params) + 1, record=record,
+        probe=probe)
     if not bool(jax.device_get(finished).all()):
         raise RuntimeError("some games did not finish within the time limit; this is a bug")
     dt = float(env.control_dt(env_params))
     results = GameResults.from_stats(stats, dt).to_numpy()
+    if probe is not None:
+        return results, jax.device_get(probed)
     if not record:
         return results, None
     pose, ball, owner, score = (np.asarray(x) for x in jax.device_get(frames))
@@ -186,6 +198,17 @@ def record_games(params: Any, config: TrainConfig, *, opponent: str | Opponent =
                  ) -> tuple[GameResults, Recording]:
     """:func:`play_games` that also returns every step of the games."""
     return _run(params, config, opponent, games, seed, field_level, team_size, scenario, play, True)
+
+
+def probe_games(params: Any, config: TrainConfig, probe: Probe, *, opponent: str | Opponent = "bot",
+                games: int = 100, seed: int = 0, field_level: int | None = None, team_size: int | None = None,
+                scenario: Scenario | None = None, play: PlayConfig = PlayConfig()) -> tuple[GameResults, Any]:
+    """:func:`play_games` that also applies ``probe`` (:data:`Probe`, hashable: it is a static argument of the
+    compiled game loop, so pass the same function object to reuse the compilation) at every step and returns
+    its outputs stacked over the steps (leading axis ``T``, host arrays). The games are the same as
+    :func:`play_games`'s for the same arguments."""
+    return _run(params, config, opponent, games, seed, field_level, team_size, scenario, play, False,
+                probe=probe)
 
 
 def evaluate_policy(params: Any, config: TrainConfig, *, opponent: str = "bot", games: int = 100, seed: int = 0,

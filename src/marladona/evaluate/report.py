@@ -54,6 +54,7 @@ def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, se
 
 def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Sequence[Opponent], *,
                    team_size: int | None = None, games: int = 100, seed: int = 0, field_level: int | None = None,
+                   sim2d_pitch: bool = False,
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
                    sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -61,10 +62,18 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
 
     ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes),
     ``sim2d_capabilities`` the Sim2D team's movement and kick (``native`` or ``matched``), ``sim2d_record_dir``
-    a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``)."""
+    a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``). ``sim2d_pitch``
+    plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
+    field level above the checkpoint's, instead of ``field_level``."""
+    from marladona.sim2d.bridge import Scales
     from marladona.train.checkpoint import load_checkpoint
 
     params, config = load_checkpoint(checkpoint)
+    if sim2d_pitch:
+        if field_level is not None:
+            raise ValueError(f"sim2d_pitch and field_level={field_level} exclude each other")
+        length, _, goal = Scales().field()
+        config = dataclasses.replace(config, env_params=config.env_params.with_top_level(length, goal))
     size = config.env.max_team_size if team_size is None else team_size
     cells: list[dict[str, Any]] = []
     for opp in opponents:
@@ -86,7 +95,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
-        "field_level": field_level, "scenarios": [s.name for s in scenarios],
+        "field_level": field_level, "sim2d_pitch": sim2d_pitch, "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
         "opponents": [o.name for o in opponents], "play": dataclasses.asdict(play), "cells": cells,
     }

@@ -141,6 +141,12 @@ class Scales:
         k = -self.length * self.cycle_s
         return vx * k, vy * k
 
+    def field(self) -> tuple[float, float, float]:
+        """The Sim2D pitch in our metres: ``(length, width, goal width)`` (goal width between the post
+        centres), each Sim2D length divided by :attr:`length` (105 x 68 m, goal 14.02 m: 5.53 x 3.58 m, goal
+        0.74 m at the default scale)."""
+        return PITCH_LENGTH / self.length, PITCH_WIDTH / self.length, GOAL_WIDTH / self.length
+
     def yaw_to_ours(self, deg: float) -> float:
         """Sim2D direction (degrees) -> our yaw (radians, (-pi, pi])."""
         return wrap_rad(math.radians(deg) + math.pi)

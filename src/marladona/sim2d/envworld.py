@@ -26,7 +26,6 @@ from marladona.config import EnvConfig
 from marladona.env import ExternalControl, SoccerEnv
 from marladona.env.layout import ACTION_SIZE
 from marladona.sim2d import bridge
-from marladona.sim2d.bridge import GOAL_WIDTH, PITCH_LENGTH, PITCH_WIDTH
 from marladona.sim2d.world import World, WorldStep
 
 
@@ -77,11 +76,11 @@ class EnvWorld(World):
         # the mid-range rolling resistance, adjusted so that its decay per cycle is the advertised ball_decay
         mid = 0.5 * (base.ball_damping_min + base.ball_damping_max)
         damping = -math.log(bridge.advertised(math.exp(-mid * scales.cycle_s))) / scales.cycle_s
-        L = scales.length
+        length, width, goal = scales.field()
         self.params = self.env.default_params.replace(
-            field_lengths=(PITCH_LENGTH / L,),
-            goal_widths=(GOAL_WIDTH / L,),
-            field_width=PITCH_WIDTH / L,
+            field_lengths=(length,),
+            goal_widths=(goal,),
+            field_width=width,
             field_level_min=0,
             field_level_max=0,
             dt=scales.cycle_s / substeps,
@@ -267,8 +266,5 @@ class EnvWorld(World):
         return res
 
     def summary_extra(self) -> dict:
-        return {
-            "world": "env",
-            "field_m": [PITCH_LENGTH / self.scales.length, PITCH_WIDTH / self.scales.length],
-            "goal_width_m": GOAL_WIDTH / self.scales.length,
-        }
+        length, width, goal = self.scales.field()
+        return {"world": "env", "field_m": [length, width], "goal_width_m": goal}
