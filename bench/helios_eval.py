@@ -8,11 +8,13 @@ rcssserver's movement and kick parameters, ``matched`` our agents' top speed, ac
 ``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions.
 
 Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
-goals, where the ball was in play, HELIOS's goalie catches), then a final JSON line ``{"modes": {"native":
-{"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for", "goals_against",
-"opponent_catches", "ball_thirds", ..., "scenarios": {"offensive": {...}, ...}}, "matched": {...}}, ...}`` (W / D
-/ L, ownership and ``ball_thirds`` in %, from blue's point of view: ``ball_thirds`` is the share of the play
-cycles with the ball in our third, the middle third and HELIOS's third of the pitch).
+goals, where the ball was in play, HELIOS's goalie catches, both teams' spread), then a final JSON line
+``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for",
+"goals_against", "opponent_catches", "ball_thirds", "spread", ..., "scenarios": {"offensive": {...}, ...}},
+"matched": {...}}, ...}``: W / D / L, ownership and ``ball_thirds`` in %, from blue's point of view;
+``ball_thirds`` is the share of the play cycles with the ball in our third, the middle third and HELIOS's third
+of the pitch; ``spread`` is, for us and for HELIOS, the mean distance from a player to its nearest teammate over
+the play cycles, in metres at our scale.
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -54,16 +56,30 @@ def _stats(per_game: list[dict]) -> dict:
         # where the play was and how often the Sim2D goalie caught the ball (our team has no goalie)
         "opponent_catches": round(sum(g["red"]["catches"] for g in per_game) / n, 3),
         "ball_thirds": [round(100.0 * sum(g["ball_thirds"][k] for g in per_game) / n, 1) for k in range(3)],
+        # mean distance (our metres) from a player to its nearest teammate: how compact each team plays
+        "spread": [_mean_spread(per_game, t) for t in (0, 1)],
         "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
         "timed_out": sum(1 for g in per_game if g.get("timed_out")),
     }
+
+
+def _mean_spread(per_game: list[dict], team: int) -> float | None:
+    from marladona.sim2d.bridge import Scales
+
+    values = [g["spread"][team] for g in per_game if g.get("spread") and g["spread"][team] is not None]
+    return round(sum(values) / len(values) / Scales().length, 3) if values else None
 
 
 def _row(label: str, s: dict) -> str:
     own, mid, att = s["ball_thirds"]
     return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {s['ownership']:.0f}"
             f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} | "
-            f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} |")
+            f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} | {_m(s['spread'][0])} / "
+            f"{_m(s['spread'][1])} |")
+
+
+def _m(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,10 +137,11 @@ def main(argv: list[str] | None = None) -> int:
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, halves of {a.half_time:g} s; "
           "W / D / L and ownership in % (ours / HELIOS), goals per game, the share of play with the ball in our "
-          "third / the middle / HELIOS's third (%), HELIOS goalie catches per game")
+          "third / the middle / HELIOS's third (%), HELIOS goalie catches per game, spread (mean distance to the "
+          "nearest teammate, m at our scale: ours / HELIOS)")
     print("| mode / scenario | games | win | draw | loss | own | HELIOS own | goals for | goals against | ball: ours /"
-          " middle / theirs | HELIOS catches |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+          " middle / theirs | HELIOS catches | spread |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in modes:
         games = [g for gs in per[mode].values() for g in gs]
         s = _stats(games)

@@ -151,6 +151,14 @@ def main() -> None:
     ap.add_argument("--keep-dense", action="store_true",
                     help="keep the dense rewards when the self-play trigger first fires "
                          "(SelfPlayConfig.remove_dense false)")
+    ap.add_argument("--sparse", action="store_true",
+                    help="no dense rewards from the first iteration (EnvParams.dense_scale and "
+                         "StageConfig.dense_scale 0 in every stage)")
+    ap.add_argument("--initial-policies", nargs="+", default=(), metavar="CHECKPOINT",
+                    help="checkpoints that fill the self-play buffer at the start (SelfPlayConfig.initial_policies)")
+    ap.add_argument("--selfplay-share", type=float, default=None,
+                    help="share of the games against the self-play buffer in the last stage (the last entry of "
+                         "SelfPlayConfig.share; default 0.25)")
     ap.add_argument("--trigger-win-rate", type=float, default=TrainConfig().stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
@@ -177,6 +185,12 @@ def main() -> None:
         static_share, initial = 0.25, "drawn"
     if args.no_stages:
         stage_config = StageConfig.off()
+    if args.sparse:
+        stage_config = dataclasses.replace(stage_config, dense_scale=(0.0,) * len(stage_config.dense_scale))
+    selfplay = dataclasses.replace(TrainConfig().selfplay, remove_dense=not args.keep_dense,
+                                   initial_policies=tuple(args.initial_policies))
+    if args.selfplay_share is not None:
+        selfplay = dataclasses.replace(selfplay, share=selfplay.share[:-1] + (args.selfplay_share,))
     if args.static_share is not None:
         static_share = args.static_share
         stage_config = dataclasses.replace(stage_config, static_share=(args.static_share,) * stage_config.num_stages)
@@ -196,9 +210,10 @@ def main() -> None:
                                                  lr_schedule=args.lr_schedule, desired_kl=args.desired_kl),
                          env_params=env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
-                             team_size_max=args.team_sizes[1]),
+                             team_size_max=args.team_sizes[1],
+                             dense_scale=0.0 if args.sparse else env_params.dense_scale),
                          stages=stage_config,
-                         selfplay=dataclasses.replace(TrainConfig().selfplay, remove_dense=not args.keep_dense),
+                         selfplay=selfplay,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)

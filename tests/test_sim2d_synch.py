@@ -222,3 +222,26 @@ def test_goalie_catches_and_the_balls_third_are_in_the_game_summary():
     s = game.summary()
     assert s["red"]["catches"] == 1 and s["blue"]["catches"] == 0
     assert s["ball_thirds"][2] > 0 and sum(s["ball_thirds"]) == pytest.approx(1.0)
+
+
+def test_the_game_summary_gives_each_teams_spread():
+    """``spread``: per team, the mean distance of a player to its nearest teammate over the play cycles."""
+    import math
+
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    game = Game(GameConfig(team_size=3, blue="idle", seed=0), make_world(ServerConfig(world="kinematic")))
+    for unum, (x, y) in enumerate(((-30, 0), (-30, 10), (-30, 25)), start=1):
+        player = game.join("Cli", 18, unum == 1)
+        game.command(player, [["move", str(x), str(y)]])
+    assert game.summary()["spread"] == [None, None]  # no play cycle yet
+    game.step()
+    game.referee.kick_off("l")
+    game.referee.ball_played()
+    game.step()
+    s = game.summary()
+    assert s["spread"][1] == pytest.approx((10 + 10 + 15) / 3, abs=0.05)  # nearest: 10, 10 and 15 m
+    blue = [(p.b.x, p.b.y) for p in game.players.values() if p.side == "r"]
+    nearest = [min(math.dist(a, b) for b in blue if b is not a) for a in blue]
+    assert s["spread"][0] == pytest.approx(sum(nearest) / 3)

@@ -351,3 +351,39 @@ def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
     assert cli.main(["evaluate", "--checkpoint", str(path), "--opponent", "bot", "--games", "4", "--json"]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
+
+
+def test_initial_policies_fill_the_buffer_that_red_teams_then_play(runs, tmp_path, capsys):
+    """A fresh run's buffer starts with the given checkpoints' actors, in order; the buffer's games play them
+    from the first iteration and a resume keeps them."""
+    from marladona.train.runner import Trainer
+
+    root, _, _ = runs
+    sources = [str(root / "straight"), str(root / "halves")]
+    seeded = dataclasses.replace(
+        TINY, iterations=2, run_dir=str(tmp_path / "seeded"),
+        selfplay=dataclasses.replace(TINY.selfplay, initial_policies=tuple(sources), start_stage=5))
+    state = Trainer(seeded).init_state()
+    sp = state.task.selfplay
+    assert int(sp.count) == 2 and int(sp.added) == 2
+    for k, source in enumerate(sources):
+        actor = ckpt_lib.load_checkpoint(source).params["actor"]
+        assert _leaves_equal(jax.tree.map(lambda x, k=k: x[k], sp.params), actor)
+    assert not _leaves_equal(state.params["actor"], ckpt_lib.load_checkpoint(sources[0]).params["actor"])
+    assert set(np.asarray(sp.opponent).tolist()) == {1, 2}  # the first games already play both entries
+    final, run_dir = train(seeded)
+    metrics = read_metrics(run_dir)
+    assert [m["selfplay/buffer_size"] for m in metrics] == [2, 2]  # no addition (start_stage 5), both kept
+    assert [m["selfplay/share"] for m in metrics] == [0.5, 0.5]
+    assert "(25 % static, 50 % buffer of 2)" in capsys.readouterr().out  # the progress line says who plays red
+    assert _leaves_equal(final.task.selfplay.params, sp.params)
+    saved = json.loads((run_dir / "config.json").read_text())["config"]
+    assert saved["selfplay"]["initial_policies"] == sources
+    resumed, _ = train(dataclasses.replace(seeded, resume=str(run_dir), iterations=3))
+    assert _leaves_equal(resumed.task.selfplay.params, sp.params)
+    # Errors name the field: more checkpoints than entries, and a checkpoint of another network.
+    with pytest.raises(ValueError, match=r"SelfPlayConfig.initial_policies has 3 entries but buffer_size=2"):
+        SelfPlayConfig(buffer_size=2, initial_policies=("a", "b", "c"))
+    wide = dataclasses.replace(seeded, network=dataclasses.replace(TINY.network, mlp_hidden=(64, 64)))
+    with pytest.raises(ValueError, match=r"initial_policies\[0\]=.*network.mlp_hidden=\(128, 128, 128\) there"):
+        Trainer(wide).init_state()

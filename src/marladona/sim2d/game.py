@@ -227,6 +227,8 @@ class Game:
             "play_cycles": 0,
             "catches": [0, 0],
             "ball_thirds": [0, 0, 0],
+            "spread_sum": [0.0, 0.0],
+            "spread_cycles": [0, 0],
         }
         self._active_dirty = True
         if config.blue != "sim2d":
@@ -802,6 +804,7 @@ class Game:
             # blue (side r) attacks the goal at -x: its own third is x > L/6, its attacking third x < -L/6
             bx = self.world.ball()[0]
             self.stats["ball_thirds"][0 if bx > PITCH_LENGTH / 6 else 2 if bx < -PITCH_LENGTH / 6 else 1] += 1
+            self._track_spread()
             if res.owner >= 0:
                 self.stats["owned_cycles"][res.owner] += 1
             for t in (0, 1):
@@ -997,6 +1000,18 @@ class Game:
         return out
 
     # ---- summary ------------------------------------------------------------------------------------------
+    def _track_spread(self) -> None:
+        """Add this cycle's spread of each team with two or more players: the mean over its players of the
+        distance to the nearest teammate (m)."""
+        for team, side in ((BLUE, "r"), (RED, "l")):
+            xy = [(p.b.x, p.b.y) for p in self.players.values() if p.side == side]
+            if len(xy) < 2:
+                continue
+            nearest = [min(math.hypot(ax - bx, ay - by) for j, (bx, by) in enumerate(xy) if j != i)
+                       for i, (ax, ay) in enumerate(xy)]
+            self.stats["spread_sum"][team] += sum(nearest) / len(nearest)
+            self.stats["spread_cycles"][team] += 1
+
     def summary(self) -> dict:
         ref = self.referee
         owned = self.stats["owned_cycles"]
@@ -1031,6 +1046,9 @@ class Game:
             "duration_s": ref.time * self.world.scales.cycle_s,
             "play_cycles": self.stats["play_cycles"],
             "ball_thirds": [c / tot for c in self.stats["ball_thirds"]],
+            # per team (blue, red): mean distance (m) of a player to its nearest teammate over the play cycles
+            "spread": [self.stats["spread_sum"][t] / c if (c := self.stats["spread_cycles"][t]) else None
+                       for t in (BLUE, RED)],
             "starts": [list(b) for b in self.starts],
             **self.world.summary_extra(),
         }

@@ -192,6 +192,10 @@ class SelfPlayConfig:
     remove_dense: bool = True
     """The first time the trigger fires, the dense reward terms are removed for the rest of the run (the paper;
     EnvParams.dense_scale becomes 0 in every stage)."""
+    initial_policies: tuple[str, ...] = ()
+    """Checkpoints (directories, or run directories for their newest checkpoint) whose actors fill the first
+    entries of a fresh run's buffer, in this order; at most ``buffer_size``. They count as added policies, so the
+    trigger averages over them from the first iteration. Empty: the buffer starts empty (the paper)."""
 
     def __post_init__(self) -> None:
         check_int("SelfPlayConfig.buffer_size", self.buffer_size, 0, 1024)
@@ -203,6 +207,12 @@ class SelfPlayConfig:
         for k, share in enumerate(self.share):
             check_range(f"SelfPlayConfig.share[{k}]", share, 0.0, 1.0)
         check_int("SelfPlayConfig.start_stage", self.start_stage, 0, 10_000)
+        if len(self.initial_policies) > self.buffer_size:
+            raise ValueError(f"SelfPlayConfig.initial_policies has {len(self.initial_policies)} entries but "
+                             f"buffer_size={self.buffer_size}; give at most buffer_size checkpoints")
+        for k, path in enumerate(self.initial_policies):
+            if not isinstance(path, str) or not path:
+                raise ValueError(f"SelfPlayConfig.initial_policies[{k}]={path!r} must be a checkpoint path")
         if self.replacement not in ("oldest", "easiest"):
             raise ValueError(f"SelfPlayConfig.replacement={self.replacement!r} must be 'oldest' or 'easiest'")
 

@@ -33,7 +33,7 @@ import numpy as np
 from marladona.env.soccer import SoccerEnv
 from marladona.policy.gee import ActorCritic
 from marladona.train import checkpoint as ckpt_lib
-from marladona.train import migrations, ppo
+from marladona.train import migrations, ppo, selfplay
 from marladona.train.adversary import get_adversary
 from marladona.train.config import TrainConfig, config_to_dict
 from marladona.train.task import SoccerTask
@@ -149,7 +149,20 @@ class Trainer:
 
     def init_state(self, policy: Any = None) -> ppo.TrainState:
         """The run's initial state, drawn from ``config.seed`` (``policy``: the parameters to start from instead
-        of drawn ones, e.g. :meth:`initial_params`)."""
+        of drawn ones, e.g. :meth:`initial_params`), its self-play buffer filled with
+        ``SelfPlayConfig.initial_policies``."""
+        state = self._drawn_state(policy)
+        actors = [self._checked_params(path, f"SelfPlayConfig.initial_policies[{k}]={path!r}")["actor"]
+                  for k, path in enumerate(self.config.selfplay.initial_policies)]
+        if not actors:
+            return state
+        sp = selfplay.fill_buffer(state.task.selfplay, actors)
+        # The first games already play the seeded entries (later games draw when they start).
+        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), len(actors))
+        sp = selfplay.draw_opponents(sp, key, jnp.ones(sp.opponent.shape, bool))
+        return state.replace(task=state.task.replace(selfplay=sp))
+
+    def _drawn_state(self, policy: Any = None) -> ppo.TrainState:
         config, params = self.config, self.env_params
 
         def level(value, lo, hi):
@@ -166,19 +179,23 @@ class Trainer:
         a ``ValueError`` names the first parameter whose shape differs (or the network field)."""
         if self.config.init_from is None:
             return None
-        ckpt = ckpt_lib.load_checkpoint(self.config.init_from)
-        where = f"TrainConfig.init_from={self.config.init_from!r}"
+        return self._checked_params(self.config.init_from, f"TrainConfig.init_from={self.config.init_from!r}")
+
+    def _checked_params(self, path: str, where: str) -> Any:
+        """The parameters of the checkpoint at ``path``, checked against this run's network and observation
+        shapes: a ``ValueError`` that starts with ``where`` names the first difference."""
+        ckpt = ckpt_lib.load_checkpoint(path)
         if ckpt.config.network != self.config.network:
-            path, mine, theirs = _first_difference("network", self.config.network, ckpt.config.network)
-            raise ValueError(f"{where}: {path}={theirs!r} there, {mine!r} in this run; the networks must be equal")
-        fresh = jax.eval_shape(lambda: self.init_state().params)
+            field, mine, theirs = _first_difference("network", self.config.network, ckpt.config.network)
+            raise ValueError(f"{where}: {field}={theirs!r} there, {mine!r} in this run; the networks must be equal")
+        fresh = jax.eval_shape(lambda: self._drawn_state().params)
         ckpt_lib.check_like(fresh, ckpt.params, f"{where}: the observation shapes (env.history, "
                             "env.num_neighbours) must match; parameter", dtypes=False)
         return jax.tree.map(lambda ref, x: jnp.asarray(x, ref.dtype), fresh, ckpt.params)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""
-        return jax.eval_shape(self.init_state)
+        return jax.eval_shape(self._drawn_state)  # the buffer's contents do not change its shapes
 
 
 def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str, float]:
@@ -228,7 +245,10 @@ class _Progress:
         rate = f"{s['perf/agent_steps_per_s']:,.0f} agent-steps/s"
         pct = lambda x: 100 * x / max(n, 1)
         share = s.get("curriculum/static_share", 0.0)
-        mixed = f" ({100 * share:.0f} % static)" if share and self.adversary != "static" else ""
+        buffer = s.get("selfplay/share", 0.0)
+        parts = [f"{100 * share:.0f} % static"] if share and self.adversary != "static" else []
+        parts += [f"{100 * buffer:.0f} % buffer of {s['selfplay/buffer_size']:.0f}"] if buffer else []
+        mixed = f" ({', '.join(parts)})" if parts else ""
         games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}{mixed}  "
                  f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}  "
                  f"stage {s['curriculum/stage']:.0f}")

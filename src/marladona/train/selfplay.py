@@ -63,6 +63,18 @@ def init_selfplay_state(config: SelfPlayConfig, actor_params: Any, num_games: in
                          wins=window, games=window, dense_off=jnp.asarray(False))
 
 
+def fill_buffer(state: SelfPlayState, actors: list[Any]) -> SelfPlayState:
+    """``state`` with ``actors`` (actor parameter trees shaped like the buffer's entries) in its first entries,
+    counted as added policies (``SelfPlayConfig.initial_policies``)."""
+    if not actors:
+        return state
+    params = state.params
+    for k, actor in enumerate(actors):
+        params = jax.tree.map(lambda buf, new, k=k: buf.at[k].set(jnp.asarray(new, buf.dtype)), params, actor)
+    n = jnp.asarray(len(actors), jnp.int32)
+    return state.replace(params=params, count=n, added=n)
+
+
 def draw_opponents(state: SelfPlayState, key: jax.Array, starting: jax.Array) -> SelfPlayState:
     """Games flagged in ``starting [B]`` draw a filled entry uniformly (0, the scripted adversary, when empty)."""
     entry = jax.random.randint(key, starting.shape, 0, jnp.maximum(state.count, 1))

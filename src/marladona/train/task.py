@@ -205,6 +205,10 @@ class SoccerTask:
                 sp = sp.replace(dense_off=sp.dense_off | fire)
             metrics["selfplay/added"] = (fire & (cfg.buffer_size > 0)).astype(jnp.float32)
             metrics["selfplay/buffer_size"] = sp.count.astype(jnp.float32)
+            # share of the games whose red team plays the buffer in this stage (0 while it is empty)
+            stage_share = jnp.asarray(self._buffer_shares(), jnp.float32)[
+                jnp.clip(state.stage.stage, 0, self.stages.num_stages)]
+            metrics["selfplay/share"] = jnp.where(self.buffer_on & (sp.count > 0), stage_share, 0.0)
             metrics["selfplay/dense_removed"] = sp.dense_off.astype(jnp.float32)
         return state.replace(stage=stage, selfplay=sp), metrics
 
