@@ -387,3 +387,20 @@ def test_initial_policies_fill_the_buffer_that_red_teams_then_play(runs, tmp_pat
     wide = dataclasses.replace(seeded, network=dataclasses.replace(TINY.network, mlp_hidden=(64, 64)))
     with pytest.raises(ValueError, match=r"initial_policies\[0\]=.*network.mlp_hidden=\(128, 128, 128\) there"):
         Trainer(wide).init_state()
+
+
+def test_the_progress_line_names_who_plays_red(capsys):
+    from marladona.train.runner import _Progress
+
+    base = {"game/wins": 3.0, "game/draws": 1.0, "game/losses": 0.0, "perf/agent_steps_per_s": 1000.0,
+            "curriculum/field_level": 1.0, "curriculum/ball_level": 2.0, "curriculum/stage": 0.0,
+            "train/learning_rate": 1e-3, "reward/total": 0.1}
+    lines = []
+    for extra in ({"curriculum/static_share": 1.0},
+                  {"curriculum/static_share": 0.25},
+                  {"curriculum/static_share": 0.25, "selfplay/share": 0.5, "selfplay/buffer_size": 3.0}):
+        _Progress(False, 0, 10, "bot").update(1, {**base, **extra})
+        lines.append(capsys.readouterr().out)
+    assert "75/25/0 % of 4 games vs standing teams  levels" in lines[0]
+    assert "games vs bot (25 % static)  levels" in lines[1]
+    assert "games vs bot (25 % static, 50 % buffer of 3)  levels" in lines[2]

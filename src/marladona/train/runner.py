@@ -246,10 +246,12 @@ class _Progress:
         pct = lambda x: 100 * x / max(n, 1)
         share = s.get("curriculum/static_share", 0.0)
         buffer = s.get("selfplay/share", 0.0)
-        parts = [f"{100 * share:.0f} % static"] if share and self.adversary != "static" else []
+        standing = share >= 1.0 or self.adversary == "static"
+        parts = [f"{100 * share:.0f} % static"] if share and not standing else []
         parts += [f"{100 * buffer:.0f} % buffer of {s['selfplay/buffer_size']:.0f}"] if buffer else []
         mixed = f" ({', '.join(parts)})" if parts else ""
-        games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {self.adversary}{mixed}  "
+        red = "standing teams" if standing else self.adversary
+        games = (f"W/D/L {pct(w):.0f}/{pct(d):.0f}/{pct(lo):.0f} % of {int(n)} games vs {red}{mixed}  "
                  f"levels field {s['curriculum/field_level']:.1f} ball {s['curriculum/ball_level']:.1f}  "
                  f"stage {s['curriculum/stage']:.0f}")
         if self.enabled:
