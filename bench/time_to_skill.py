@@ -158,7 +158,7 @@ def main() -> None:
                     help="checkpoints that fill the self-play buffer at the start (SelfPlayConfig.initial_policies)")
     ap.add_argument("--selfplay-share", type=float, default=None,
                     help="share of the games against the self-play buffer in the last stage (the last entry of "
-                         "SelfPlayConfig.share; default 0.25)")
+                         f"SelfPlayConfig.share; default {TrainConfig().selfplay.share[-1]})")
     ap.add_argument("--trigger-win-rate", type=float, default=TrainConfig().stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")

@@ -140,3 +140,12 @@ def test_format4_configs_trained_without_the_saturation_penalty():
     loaded = migrations.config_from_saved(old, 4)
     assert loaded.ppo.saturation_coef == 0.0 and loaded.ppo.logit_floor == TrainConfig().ppo.logit_floor
     assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1").config.ppo.saturation_coef == 0.0
+
+
+def test_format5_configs_counted_the_standing_teams_in_the_selfplay_trigger():
+    fresh = config_to_dict(TrainConfig())
+    assert TrainConfig().selfplay.count_static is False
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).selfplay == TrainConfig().selfplay
+    old = {**fresh, "selfplay": {k: v for k, v in fresh["selfplay"].items() if k != "count_static"}}
+    assert migrations.config_from_saved(old, 5).selfplay.count_static is True
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.selfplay.count_static is True

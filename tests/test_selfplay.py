@@ -3,6 +3,8 @@ dense-reward removal."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -16,8 +18,8 @@ from marladona.train.adversary import get_adversary
 from marladona.train.config import SelfPlayConfig, StageConfig
 from marladona.train.task import SoccerTask
 
-CONFIG = SelfPlayConfig(buffer_size=3, trigger_win_rate=0.75, window=2, min_iterations=3)
-
+CONFIG = SelfPlayConfig(buffer_size=3, trigger_win_rate=0.75, window=2, min_iterations=3, count_static=True)
+"""Counts the standing teams (column 0) among the adversaries, as runs of format 5 and earlier did."""
 
 def _feed(config: SelfPlayConfig, outcomes, active=True):
     """Buffer count after each iteration's ``(wins per column, games per column)``; the policy added at
@@ -39,6 +41,7 @@ def _feed(config: SelfPlayConfig, outcomes, active=True):
 
 
 def test_trigger_fires_at_the_average_win_rate_and_not_before():
+    # count_static=True here; the default leaves the standing teams out (next test).
     # Columns: static, bot, three buffer entries. Against the static team 100 %, the bot 50 %: average 75 %.
     at = ([4, 2, 0, 0, 0], [4, 4, 0, 0, 0])
     _, counts, fired = _feed(CONFIG, [at] * 7)
@@ -54,6 +57,28 @@ def test_trigger_fires_at_the_average_win_rate_and_not_before():
     # Inactive (an earlier curriculum stage) or without finished games it never fires.
     assert not any(_feed(CONFIG, [at] * 5, active=False)[2])
     assert not any(_feed(CONFIG, [([0] * 5, [0] * 5)] * 5)[2])
+
+
+def test_by_default_the_trigger_leaves_the_standing_teams_out_of_its_average():
+    default = dataclasses.replace(CONFIG, count_static=False)
+    assert SelfPlayConfig().count_static is False
+    # Static 100 %, bot 50 %: 75 % with the standing teams counted, 50 % without.
+    at = ([4, 2, 0, 0, 0], [4, 4, 0, 0, 0])
+    assert _feed(CONFIG, [at] * 3)[2] == [False, False, True]
+    assert not any(_feed(default, [at] * 6)[2])
+    # The bot at 75 % fires on its own, whatever the standing teams' games say.
+    bot = ([0, 3, 0, 0, 0], [4, 4, 0, 0, 0])
+    assert _feed(default, [bot] * 3)[2] == [False, False, True]
+    assert not any(_feed(CONFIG, [bot] * 6)[2])  # counted: (0 + 75) / 2
+    # Only standing teams met: no adversary in the average, no trigger.
+    assert not any(_feed(default, [([4, 0, 0, 0, 0], [4, 0, 0, 0, 0])] * 6)[2])
+    # Bot 50 %, a buffer entry 100 %: 75 %, with or without standing teams in the window.
+    mixed = ([4, 2, 4, 0, 0], [4, 4, 4, 0, 0])
+    assert _feed(default, [mixed] * 3)[2] == [False, False, True]
+    state = selfplay.record(selfplay.init_selfplay_state(default, {"w": jnp.zeros(2)}, 4),
+                            jnp.asarray(mixed[0], jnp.float32), jnp.asarray(mixed[1], jnp.float32), 2)
+    assert float(selfplay.window_win_rate(state, False)) == pytest.approx(0.75)
+    assert float(selfplay.window_win_rate(state, True)) == pytest.approx((1 + 0.5 + 1) / 3)
 
 
 def test_full_buffer_drops_its_oldest_entry():

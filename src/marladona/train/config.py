@@ -172,9 +172,9 @@ class SelfPlayConfig:
     buffer_size: int = 8
     """Frozen past policies held at most (the paper's 8); 0 turns self-play and its trigger off."""
     trigger_win_rate: float = 0.75
-    """Average (over the adversaries met: standing teams, the bot, each buffer entry) of the trainee's win rate
-    over the last ``window`` iterations at which the current policy is added to the buffer (the paper's 75 %; 0
-    adds it every ``min_iterations``)."""
+    """Average (over the adversaries met: the bot, each buffer entry, standing teams with ``count_static``) of the
+    trainee's win rate over the last ``window`` iterations at which the current policy is added to the buffer
+    (the paper's 75 %; 0 adds it every ``min_iterations``)."""
     window: int = 20
     """Iterations whose finished games the trigger's win rates cover (since the last addition)."""
     min_iterations: int = 50
@@ -183,6 +183,11 @@ class SelfPlayConfig:
     """Share of the games played against the buffer in stage 0, 1, ... (the last value holds for the later
     stages). These games follow the standing ones in the batch; the rest play TrainConfig.adversary, which also
     plays the buffer's games while the buffer is empty."""
+    count_static: bool = False
+    """The standing red teams count as one of the adversaries the trigger averages over. Off: only the bot and
+    the buffer entries count. Standing teams are a curriculum device that a trainee soon beats in nearly every
+    game, so counting them lets the average reach 75 % while the trainee wins only half of its games against the
+    bot."""
     start_stage: int = 1
     """First curriculum stage in which the trigger may fire (stage 0 of the default recipe plays standing red
     teams only, whose defeat says little)."""

@@ -22,6 +22,8 @@ Versions:
    ``initial_stage``. Every earlier run started from drawn parameters in stage 0.
 5. PPO has the saturation penalty (``ppo.saturation_coef``, ``ppo.logit_floor``). Every earlier run trained
    without it (``saturation_coef`` 0).
+6. The self-play trigger says whether standing red teams count among the adversaries it averages over
+   (``selfplay.count_static``, off by default). Every earlier run counted them.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 5
+FORMAT_VERSION = 6
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -79,6 +81,14 @@ def config_v4_to_v5(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "ppo": {"saturation_coef": 0.0, **ppo}}
 
 
+def config_v5_to_v6(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 5 to 6: the self-play trigger of runs of versions 1 to 5 counted the standing red teams."""
+    selfplay = config.get("selfplay")
+    if not isinstance(selfplay, dict):
+        return config
+    return {**config, "selfplay": {"count_static": True, **selfplay}}
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -112,13 +122,20 @@ def state_v4_to_v5(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return state
 
 
+def state_v5_to_v6(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 5 to 6: the training state is unchanged (only the config gained ``selfplay.count_static``)."""
+    return state
+
+
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
-                                                                          3: config_v3_to_v4, 4: config_v4_to_v5}
+                                                                          3: config_v3_to_v4, 4: config_v4_to_v5,
+                                                                          5: config_v5_to_v6}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
                                                                                          2: state_v2_to_v3,
                                                                                          3: state_v3_to_v4,
-                                                                                         4: state_v4_to_v5}
+                                                                                         4: state_v4_to_v5,
+                                                                                         5: state_v5_to_v6}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 import json
 import math
 import subprocess
@@ -158,9 +159,9 @@ class Trainer:
             return state
         sp = selfplay.fill_buffer(state.task.selfplay, actors)
         # The first games already play the seeded entries (later games draw when they start).
-        key = jax.random.fold_in(jax.random.PRNGKey(self.config.seed), len(actors))
-        sp = selfplay.draw_opponents(sp, key, jnp.ones(sp.opponent.shape, bool))
-        return state.replace(task=state.task.replace(selfplay=sp))
+        run_key, draw_key = jax.random.split(state.key)
+        sp = selfplay.draw_opponents(sp, draw_key, jnp.ones(sp.opponent.shape, bool))
+        return state.replace(key=run_key, task=state.task.replace(selfplay=sp))
 
     def _drawn_state(self, policy: Any = None) -> ppo.TrainState:
         config, params = self.config, self.env_params
@@ -188,10 +189,15 @@ class Trainer:
         if ckpt.config.network != self.config.network:
             field, mine, theirs = _first_difference("network", self.config.network, ckpt.config.network)
             raise ValueError(f"{where}: {field}={theirs!r} there, {mine!r} in this run; the networks must be equal")
-        fresh = jax.eval_shape(lambda: self._drawn_state().params)
+        fresh = self._param_template
         ckpt_lib.check_like(fresh, ckpt.params, f"{where}: the observation shapes (env.history, "
                             "env.num_neighbours) must match; parameter", dtypes=False)
         return jax.tree.map(lambda ref, x: jnp.asarray(x, ref.dtype), fresh, ckpt.params)
+
+    @functools.cached_property
+    def _param_template(self) -> Any:
+        """Shapes and dtypes of this run's network parameters (traced once, nothing computed)."""
+        return jax.eval_shape(lambda: self._drawn_state().params)
 
     def state_template(self) -> Any:
         """Shapes and dtypes of the training state (nothing computed)."""

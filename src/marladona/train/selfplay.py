@@ -8,11 +8,12 @@ until the game ends; a team never mixes policies. While the buffer is empty thos
 adversary.
 
 The trigger is the paper's "average win rate against all of its adversaries": the trainee's win rate over the
-last ``window`` iterations against each adversary it met (standing teams, the scripted bot, every buffer entry),
-averaged over those adversaries. When it reaches ``trigger_win_rate`` (after at least ``min_iterations``
-iterations since the last addition, from stage ``start_stage`` on), the current actor is added (a full buffer
-drops its oldest entry, or the one the trainee beats most often) and the window starts afresh. The first time it
-fires, the dense reward terms are switched off for the rest of the run (``remove_dense``). The public code's
+last ``window`` iterations against each adversary it met (the scripted bot, every buffer entry, and the standing
+teams only with ``count_static``), averaged over those adversaries. When it reaches ``trigger_win_rate`` (after
+at least ``min_iterations`` iterations since the last addition, from stage ``start_stage`` on), the current actor
+is added (a full buffer drops its oldest entry, or the one the trainee beats most often) and the window starts
+afresh. The first time it fires, the dense reward terms are switched off for the rest of the run
+(``remove_dense``). The public code's
 trigger reads a score that is always zero and never fires; here it is fed by the finished games' outcomes.
 """
 
@@ -68,9 +69,8 @@ def fill_buffer(state: SelfPlayState, actors: list[Any]) -> SelfPlayState:
     counted as added policies (``SelfPlayConfig.initial_policies``)."""
     if not actors:
         return state
-    params = state.params
-    for k, actor in enumerate(actors):
-        params = jax.tree.map(lambda buf, new, k=k: buf.at[k].set(jnp.asarray(new, buf.dtype)), params, actor)
+    stacked = jax.tree.map(lambda *leaves: jnp.stack(leaves), *actors)
+    params = jax.tree.map(lambda buf, new: buf.at[:len(actors)].set(new.astype(buf.dtype)), state.params, stacked)
     n = jnp.asarray(len(actors), jnp.int32)
     return state.replace(params=params, count=n, added=n)
 
@@ -91,10 +91,11 @@ def buffer_actions(state: SelfPlayState, obs: Any, network: Any) -> jax.Array:
     return jax.vmap(lambda p, o: network.deterministic_action({"actor": p}, o))(per_game, obs)
 
 
-def window_win_rate(state: SelfPlayState) -> jax.Array:
-    """Mean over the adversaries met in the window of the trainee's win rate against each (0 before any game)."""
+def window_win_rate(state: SelfPlayState, count_static: bool) -> jax.Array:
+    """Mean over the adversaries met in the window of the trainee's win rate against each (0 before any game);
+    the standing teams (column :data:`STATIC`) are one of them only if ``count_static``."""
     wins, games = jnp.sum(state.wins, axis=0), jnp.sum(state.games, axis=0)
-    met = games > 0
+    met = (games > 0) & ((jnp.arange(games.shape[0]) != STATIC) | count_static)
     rates = jnp.where(met, wins / jnp.maximum(games, 1.0), 0.0)
     return jnp.where(jnp.any(met), jnp.sum(rates) / jnp.maximum(jnp.sum(met), 1), 0.0)
 
@@ -110,7 +111,7 @@ def trigger(state: SelfPlayState, config: SelfPlayConfig, active: jax.Array) -> 
     """The trigger holds: ``active`` (the stage allows it), a full window of at least ``min_iterations``
     iterations since the last addition, and the average win rate at ``trigger_win_rate`` or above."""
     return (active & (state.iterations >= max(config.window, config.min_iterations))
-            & (window_win_rate(state) >= config.trigger_win_rate))
+            & (window_win_rate(state, config.count_static) >= config.trigger_win_rate))
 
 
 def add_policy(state: SelfPlayState, actor_params: Any, fire: jax.Array, config: SelfPlayConfig) -> SelfPlayState:

@@ -127,6 +127,11 @@ class SoccerTask:
     def _buffer_shares(self) -> tuple[float, ...]:
         return tuple(self.selfplay.share_of(k) for k in range(self.stages.num_stages + 1))
 
+    def buffer_share_of(self, state: SoccerTaskState) -> jax.Array:
+        """The current stage's share of games against the buffer (``SelfPlayConfig.share``)."""
+        stage = jnp.clip(state.stage.stage, 0, self.stages.num_stages)
+        return jnp.asarray(self._buffer_shares(), jnp.float32)[stage]
+
     def _kinds(self, state: SoccerTaskState, games: int) -> tuple[jax.Array, jax.Array]:
         """``(static [B], buffer [B])``: the games whose red team stands still / plays the buffer."""
         g = jnp.arange(games)
@@ -134,8 +139,7 @@ class SoccerTask:
         n_static = math.ceil(share * games) if isinstance(share, (int, float)) else jnp.ceil(share * games)
         if not self.buffer_on:
             return g < n_static, jnp.zeros((games,), bool)
-        stage = jnp.clip(state.stage.stage, 0, self.stages.num_stages)
-        n_buffer = jnp.ceil(jnp.asarray(self._buffer_shares(), jnp.float32)[stage] * games)
+        n_buffer = jnp.ceil(self.buffer_share_of(state) * games)
         return g < n_static, (g >= n_static) & (g < n_static + n_buffer)
 
     def act_opponents(self, state: SoccerTaskState, key: jax.Array, obs: Any, env_params: Any) -> jax.Array:
@@ -193,7 +197,7 @@ class SoccerTask:
             wins, games = stats["selfplay/wins_by"], stats["selfplay/games_by"]
             sp = selfplay.record(sp, wins, games, cfg.window)
             fire = selfplay.trigger(sp, cfg, state.stage.stage >= cfg.start_stage)
-            metrics["selfplay/win_rate"] = selfplay.window_win_rate(sp)
+            metrics["selfplay/win_rate"] = selfplay.window_win_rate(sp, cfg.count_static)
             rate = lambda w, g: jnp.where(g > 0, w / jnp.maximum(g, 1.0), jnp.nan)  # noqa: E731
             metrics["selfplay/win_rate_static"] = rate(wins[selfplay.STATIC], games[selfplay.STATIC])
             metrics["selfplay/win_rate_bot"] = rate(wins[selfplay.BOT], games[selfplay.BOT])
@@ -206,9 +210,7 @@ class SoccerTask:
             metrics["selfplay/added"] = (fire & (cfg.buffer_size > 0)).astype(jnp.float32)
             metrics["selfplay/buffer_size"] = sp.count.astype(jnp.float32)
             # share of the games whose red team plays the buffer in this stage (0 while it is empty)
-            stage_share = jnp.asarray(self._buffer_shares(), jnp.float32)[
-                jnp.clip(state.stage.stage, 0, self.stages.num_stages)]
-            metrics["selfplay/share"] = jnp.where(self.buffer_on & (sp.count > 0), stage_share, 0.0)
+            metrics["selfplay/share"] = jnp.where(self.buffer_on & (sp.count > 0), self.buffer_share_of(state), 0.0)
             metrics["selfplay/dense_removed"] = sp.dense_off.astype(jnp.float32)
         return state.replace(stage=stage, selfplay=sp), metrics
 
