@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import marladona.parallel as par
+from marladona.env.params import GOALIE_CATCH
 from marladona.evaluate.games import evaluate_policy
 from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
@@ -156,6 +157,10 @@ def main() -> None:
                          "StageConfig.dense_scale 0 in every stage)")
     ap.add_argument("--initial-policies", nargs="+", default=(), metavar="CHECKPOINT",
                     help="checkpoints that fill the self-play buffer at the start (SelfPlayConfig.initial_policies)")
+    ap.add_argument("--goalie-catch", choices=tuple(GOALIE_CATCH), default="none",
+                    help="teams whose goalie (slot 0) catches the ball in its penalty area, as in Sim2D "
+                         "(EnvParams.goalie_catch; red: the adversary's keeper only); the evaluations play the "
+                         "same rule")
     ap.add_argument("--selfplay-share", type=float, default=None,
                     help="share of the games against the self-play buffer in the last stage (the last entry of "
                          f"SelfPlayConfig.share; default {TrainConfig().selfplay.share[-1]})")
@@ -211,7 +216,8 @@ def main() -> None:
                          env_params=env_params.replace(
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1],
-                             dense_scale=0.0 if args.sparse else env_params.dense_scale),
+                             dense_scale=0.0 if args.sparse else env_params.dense_scale,
+                             goalie_catch=GOALIE_CATCH[args.goalie_catch]),
                          stages=stage_config,
                          selfplay=selfplay,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)

@@ -54,8 +54,9 @@ def test_env_game_metrics_count_a_known_pass_sequence():
 
 
 def test_sim2d_summaries_and_env_stats_give_the_same_typed_result():
-    summary = {"blue": {"goals": 2, "ownership": 0.625, "passes": 1, "ownership_losses": 1},
-               "red": {"goals": 1, "ownership": 0.25, "passes": 0, "ownership_losses": 1}, "duration_s": 0.64}
+    summary = {"blue": {"goals": 2, "ownership": 0.625, "passes": 1, "ownership_losses": 1, "catches": 0},
+               "red": {"goals": 1, "ownership": 0.25, "passes": 0, "ownership_losses": 1, "catches": 2},
+               "duration_s": 0.64}
     sim = GameResults.from_sim2d([summary, {**summary, "blue": {**summary["blue"], "goals": 0}}])
     assert sim.num_games == 2
     np.testing.assert_array_equal(sim.win, [True, False])
@@ -64,14 +65,15 @@ def test_sim2d_summaries_and_env_stats_give_the_same_typed_result():
 
     stats = GameStats.zeros(1).replace(score=jnp.array([[2, 1]]), length=jnp.array([8]),
                                        passes=jnp.array([[1, 0]]), ownership_losses=jnp.array([[1, 1]]),
-                                       owned_steps=jnp.array([[5, 2]]))
+                                       owned_steps=jnp.array([[5, 2]]), catches=jnp.array([[0, 2]]))
     env_res = GameResults.from_stats(stats, 0.08).to_numpy()
-    for name in ("goals", "ownership", "passes", "ownership_losses", "duration_s"):
+    for name in ("goals", "ownership", "passes", "ownership_losses", "duration_s", "catches"):
         np.testing.assert_allclose(getattr(env_res, name)[0], getattr(sim, name)[0], rtol=1e-6)
     s = summarize(GameResults.concatenate([env_res, sim]))
     assert s["win"].mean == pytest.approx(2 / 3)
     assert s["passes"].mean == 1.0 and s["passes"].low == s["passes"].high == 1.0  # no spread, no width
     assert s["goals_for"].mean == pytest.approx(4 / 3)
+    assert s["opponent_catches"].mean == 2.0 and s["catches"].mean == 0.0
     # the 95 % interval of a share: Wilson's, inside [0, 1], with the textbook value for 8 of 10
     ci = rate_ci([True] * 8 + [False] * 2)
     assert (ci.low, ci.high) == pytest.approx((0.4901624, 0.9433178), abs=1e-6)
@@ -192,7 +194,8 @@ def test_league_rates_round_robin_games_and_keeps_them(tmp_path):
     def games(blue, red, n, seed, team_size):  # "a" always wins 1:0, every other pair draws
         g = np.array([[1, 0]] * n) if blue == "a" else np.zeros((n, 2), int)
         z = np.zeros((n, 2))
-        return GameResults(goals=g, ownership=z, passes=z, ownership_losses=z, duration_s=np.full(n, 10.0))
+        return GameResults(goals=g, ownership=z, passes=z, ownership_losses=z, duration_s=np.full(n, 10.0),
+                           catches=z)
 
     path = tmp_path / "league.json"
     league = load_league(path)

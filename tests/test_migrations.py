@@ -149,3 +149,15 @@ def test_format5_configs_counted_the_standing_teams_in_the_selfplay_trigger():
     old = {**fresh, "selfplay": {k: v for k, v in fresh["selfplay"].items() if k != "count_static"}}
     assert migrations.config_from_saved(old, 5).selfplay.count_static is True
     assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.selfplay.count_static is True
+
+
+def test_format6_states_gain_the_goalies_catch_counters_at_zero():
+    template = {"env_state": {"stats": {"score": np.zeros((4, 2)), "catches": np.zeros((4, 2), np.int32)}},
+                "iteration": 0}
+    saved = {"env_state": {"stats": {"score": np.ones((4, 2))}}, "iteration": 7}
+    upgraded = migrations.upgrade_state(saved, 6, template)
+    np.testing.assert_array_equal(upgraded["env_state"]["stats"]["catches"], np.zeros((4, 2)))
+    np.testing.assert_array_equal(upgraded["env_state"]["stats"]["score"], np.ones((4, 2)))
+    assert upgraded["iteration"] == 7
+    assert TrainConfig().env_params.goalie_catch == (False, False)
+    assert migrations.config_from_saved(config_to_dict(TrainConfig()), 6) == TrainConfig()

@@ -52,6 +52,10 @@ class EvaluateArgs:
     """Play the games against our adversaries on the Sim2D pitch's length and goal at our scale (5.53 m, goal
     0.74 m; a field level above the checkpoint's, EnvParams.with_top_level) instead of --field-level: what
     the team meets against Sim2D teams."""
+    goalie_catch: Literal["checkpoint", "none", "red", "blue", "both"] = "checkpoint"
+    """Whose goalie (slot 0) catches the ball in its penalty area in the games against our adversaries
+    (EnvParams.goalie_catch; red: the adversary's keeper): 'checkpoint' keeps the training configuration's rule.
+    Sim2D games keep Sim2D's own rule."""
     sim2d_team_cmd: str = ""
     """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
     sim2d_games: int | None = None
@@ -154,14 +158,16 @@ def _evaluate(argv: list[str]) -> int:
                                 sim2d_team_cmd=args.sim2d_team_cmd,
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
-                                play=args.play, progress=progress)
+                                play=args.play, progress=progress,
+                                goalie_catch=None if args.goalie_catch == "checkpoint" else args.goalie_catch)
     if args.out:
         files = write_report(report, args.out)
     if args.json:
         cells = report["cells"]
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
         line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
-                    field_level=report["field_level"], sim2d_pitch=report["sim2d_pitch"], play=report["play"],
+                    field_level=report["field_level"], sim2d_pitch=report["sim2d_pitch"],
+                    goalie_catch=report["goalie_catch"], play=report["play"],
                     cells=cells)
         print(json.dumps(line))
     else:

@@ -112,7 +112,8 @@ def swap_sides(state: GameState) -> GameState:
     s = state.stats
     stats = s.replace(score=swap_team_axis(s.score), passes=swap_team_axis(s.passes),
                       ownership_losses=swap_team_axis(s.ownership_losses),
-                      collisions=swap_team_axis(s.collisions), owned_steps=swap_team_axis(s.owned_steps))
+                      collisions=swap_team_axis(s.collisions), owned_steps=swap_team_axis(s.owned_steps),
+                      catches=swap_team_axis(s.catches))
 
     def swap_slot(idx: jax.Array) -> jax.Array:
         return jnp.where(idx < 0, idx, (idx + m) % (2 * m))

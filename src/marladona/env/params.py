@@ -8,6 +8,7 @@ docstring says so.
 
 from __future__ import annotations
 
+import numpy as np
 from flax import struct
 
 from marladona.config import EnvConfig, check_int, check_range
@@ -55,6 +56,11 @@ _BALL_SPAWN = (
     (-0.35, 0.25, -0.75, 0.75),
     (-0.25, 0.25, -0.75, 0.75),
 )
+
+
+GOALIE_CATCH: dict[str, tuple[bool, bool]] = {"none": (False, False), "red": (False, True), "blue": (True, False),
+                                              "both": (True, True)}
+"""Named settings of ``EnvParams.goalie_catch`` (blue, red) for command lines: "red" is the adversary's keeper."""
 
 
 @struct.dataclass
@@ -180,6 +186,22 @@ class EnvParams:
     """Slide a respawned ball along its line to the nearest point clear of the agents and posts
     (``referee.clear_respawn``). Off: it respawns where it crossed, also inside an agent standing there, which
     pushes it over the line again every substep. Configurations that do not name this field load with it on."""
+    goalie_catch: tuple[bool, bool] = struct.field(pytree_node=False, default=(False, False))
+    """Teams (blue, red) whose goalie catches the ball, as a Sim2D goalie does (``referee.goalie_catch``): the
+    goalie is the team's slot 0 (Sim2D's uniform number 1); when the ball is in its own penalty area
+    (``catch_area_length`` x 2 ``catch_area_half_width``), within ``catch_reach`` of it and not last owned by
+    its own team (Sim2D's back-pass rule), it is caught: it comes to rest just in front of the goalie, toward the
+    other goal, and every opponent within ``catch_clear_radius`` of it is moved out to that distance, at rest
+    (Sim2D's free kick). Off for both (the default): no catch, and the step computes nothing for it. Static."""
+    catch_reach: float = 0.193
+    """Centre-to-centre distance (m) within which a goalie catches: Sim2D's catchable area (1.2 m) beyond the
+    bodies' surfaces at our sizes (3.67 m in Sim2D units, 1/19 scale; docs/sim2d.md)."""
+    catch_area_length: float = 0.868
+    """Depth (m) of the penalty area in front of the goal line in which a goalie catches (Sim2D's 16.5 m)."""
+    catch_area_half_width: float = 1.061
+    """Half width (m) of that penalty area (Sim2D's 40.32 m / 2), clipped to the field."""
+    catch_clear_radius: float = 0.482
+    """After a catch, opponents closer to the ball than this (m) are moved out to it (Sim2D's 9.15 m)."""
     # --- team sizes -------------------------------------------------------------------------------------
     team_size_min: int = 1
     """Fewest active players per team, drawn per game and team at reset."""
@@ -283,8 +305,15 @@ class EnvParams:
                      "noise_pos_actor", "noise_vel_actor", "noise_pos_critic", "noise_vel_critic",
                      "friction_agent_agent", "friction_ball", "friction_static", "contact_slop",
                      "restitution_threshold",
-                     "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset"):
+                     "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset",
+                     "catch_reach", "catch_area_length", "catch_area_half_width"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
+        if (len(self.goalie_catch) != 2
+                or not all(isinstance(v, (bool, np.bool_)) for v in self.goalie_catch)):
+            raise ValueError(f"EnvParams.goalie_catch={self.goalie_catch!r} must be two booleans (blue, red)")
+        # the caught ball rests in front of the goalie, outside every opponent moved to the clear radius
+        check_range("EnvParams.catch_clear_radius", self.catch_clear_radius, self.agent_radius + self.ball_radius,
+                    None)
         check_int("EnvParams.contact_model", self.contact_model, 1, 2)
         # a stand-in for an infinite mass: no lighter than the agents it stops (its inverse enters the solve)
         check_range("EnvParams.wall_solver_mass", self.wall_solver_mass, self.agent_mass, None)

@@ -91,6 +91,61 @@ def clear_respawn(bx: jax.Array, by: jax.Array, along_y: jax.Array, b: Bodies, a
     return jnp.where(along_y, v, u), jnp.where(along_y, u, v)
 
 
+def goalie_catch(b: Bodies, geo: Geometry, active: jax.Array, last_owner: jax.Array, goal: jax.Array,
+                 params: EnvParams) -> tuple[Bodies, jax.Array]:
+    """After a control step's physics: the goalies of the teams in ``params.goalie_catch`` catch the ball (Sim2D's
+    goalie catch; see ``EnvParams.goalie_catch``). Returns the bodies and the catches ``[B, 2]`` (int32, 1 for
+    the team whose goalie caught).
+
+    A team's goalie is its slot 0 (blue ``0``, red ``A / 2``); blue defends -x. It catches when it is active,
+    the ball's centre lies in its own penalty area and within ``catch_reach`` of the goalie's centre, the ball
+    was not last owned by one of its team (``last_owner``, the agent slot or -1) and no goal was scored this step
+    (``goal [B]``, ``NO_GOAL`` for none). The caught ball comes to rest ``agent_radius + ball_radius +
+    out_respawn_inset`` in front of the goalie along +-x toward the other goal (clipped into the field), and
+    each active opponent closer to it than ``catch_clear_radius`` is moved, at rest, out to that distance along
+    the line from the ball (toward the other goal when on the ball; clipped into the field, so near a line it
+    may stay closer). ``active [A, B]``, bodies batch-last."""
+    a = b.x.shape[0]
+    m = a // 2
+    caught = []
+    bx, by, bvx, bvy = b.bx, b.by, b.bvx, b.bvy
+    x, y, vx, vy = b.x, b.y, b.vx, b.vy
+    lim_x, lim_y = geo.hl - params.ball_radius, geo.hw - params.ball_radius
+    for team, on in enumerate(params.goalie_catch):
+        if not on:
+            caught.append(jnp.zeros_like(goal))
+            continue
+        g = team * m
+        into_field = 1.0 if team == 0 else -1.0          # from the goalie's own goal line toward the other goal
+        depth = into_field * (b.bx + into_field * geo.hl)  # the ball's distance in front of its own goal line
+        in_area = (depth >= 0.0) & (depth <= params.catch_area_length) & (
+            jnp.abs(b.by) <= jnp.minimum(params.catch_area_half_width, geo.hw))
+        near = jnp.hypot(b.bx - b.x[g], b.by - b.y[g]) <= params.catch_reach
+        not_own = team_of(last_owner, a) != team
+        now = active[g] & in_area & near & not_own & (goal == NO_GOAL)
+        caught.append(now.astype(jnp.int32))
+        hold = params.agent_radius + params.ball_radius + params.out_respawn_inset
+        cbx = jnp.clip(b.x[g] + into_field * hold, -lim_x, lim_x)
+        cby = jnp.clip(b.y[g], -lim_y, lim_y)
+        bx, by = jnp.where(now, cbx, bx), jnp.where(now, cby, by)
+        bvx, bvy = jnp.where(now, 0.0, bvx), jnp.where(now, 0.0, bvy)
+        # Opponents out to the clear radius.
+        opp = jnp.arange(a)[:, None] // m != team                                          # [A, 1]
+        dx, dy = x - cbx, y - cby
+        d = jnp.hypot(dx, dy)
+        close = now & opp & active & (d < params.catch_clear_radius)
+        on_ball = d < 1e-6
+        ux = jnp.where(on_ball, into_field, dx / jnp.maximum(d, 1e-6))
+        uy = jnp.where(on_ball, 0.0, dy / jnp.maximum(d, 1e-6))
+        r = params.catch_clear_radius
+        ax_lim, ay_lim = geo.hl - params.agent_radius, geo.hw - params.agent_radius
+        x = jnp.where(close, jnp.clip(cbx + r * ux, -ax_lim, ax_lim), x)
+        y = jnp.where(close, jnp.clip(cby + r * uy, -ay_lim, ay_lim), y)
+        vx, vy = jnp.where(close, 0.0, vx), jnp.where(close, 0.0, vy)
+    bodies = b._replace(x=x, y=y, vx=vx, vy=vy, bx=bx, by=by, bvx=bvx, bvy=bvy)
+    return bodies, jnp.stack(caught, -1)
+
+
 def ownership(pose: jax.Array, active: jax.Array, ball_pos: jax.Array, radius) -> jax.Array:
     """``[B]`` int32 agent slot owning the ball, or -1.
 

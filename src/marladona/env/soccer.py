@@ -287,6 +287,10 @@ class SoccerEnv:
         hl, hw, ghw = spawn.field_geometry(params, state.field_level)
         bodies, ruling = self._physics(state, actions, external, params)
         active_t = state.active.T
+        catches = jnp.zeros((state.batch_size, 2), jnp.int32)
+        if any(params.goalie_catch):
+            bodies, catches = referee.goalie_catch(bodies, physics.Geometry(hl=hl, hw=hw, ghw=ghw), active_t,
+                                                   state.last_owner, ruling.goal, params)
         pose = jnp.stack([bodies.x.T, bodies.y.T, bodies.th.T], -1)
         vel = jnp.stack([bodies.vx.T, bodies.vy.T, bodies.w.T], -1)
         pose = jnp.where(state.active[..., None], pose, state.pose)
@@ -311,7 +315,8 @@ class SoccerEnv:
         s = state.stats
         stats = GameStats(score=s.score + goal_events, length=s.length + 1, ball_out=s.ball_out + ruling.out,
                           passes=s.passes + passes, ownership_losses=s.ownership_losses + losses,
-                          collisions=s.collisions + coll_events, owned_steps=s.owned_steps + owned)
+                          collisions=s.collisions + coll_events, owned_steps=s.owned_steps + owned,
+                          catches=s.catches + catches)
 
         # --- rewards ------------------------------------------------------------------------------------
         rew, terms = reward.compute_rewards(reward.RewardInputs(

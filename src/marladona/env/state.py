@@ -22,13 +22,14 @@ class GameStats:
     ownership_losses: jax.Array  # [B, 2] int32 ownership moved from this team to the other
     collisions: jax.Array        # [B, 2] int32 agents entering a collision (agent, post, beyond a goal line)
     owned_steps: jax.Array       # [B, 2] int32 control steps this team owned the ball
+    catches: jax.Array           # [B, 2] int32 balls this team's goalie caught (EnvParams.goalie_catch)
 
     @staticmethod
     def zeros(batch: int) -> GameStats:
         z2 = jnp.zeros((batch, 2), jnp.int32)
         z1 = jnp.zeros((batch,), jnp.int32)
         return GameStats(score=z2, length=z1, ball_out=z1, passes=z2, ownership_losses=z2, collisions=z2,
-                         owned_steps=z2)
+                         owned_steps=z2, catches=z2)
 
 
 @struct.dataclass

@@ -32,6 +32,7 @@ class GameResults:
     passes: Any            # [B, 2] successful passes (ownership moved between teammates)
     ownership_losses: Any  # [B, 2] ownership moved from this team to the other
     duration_s: Any        # [B] game duration (s)
+    catches: Any           # [B, 2] balls the team's goalie caught (EnvParams.goalie_catch; Sim2D's catch)
 
     @staticmethod
     def from_stats(stats: Any, control_dt: Any) -> GameResults:
@@ -41,7 +42,7 @@ class GameResults:
         steps = jnp.maximum(length, 1).astype(jnp.float32)[:, None]
         return GameResults(goals=stats.score, ownership=stats.owned_steps.astype(jnp.float32) / steps,
                            passes=stats.passes, ownership_losses=stats.ownership_losses,
-                           duration_s=length.astype(jnp.float32) * control_dt)
+                           duration_s=length.astype(jnp.float32) * control_dt, catches=stats.catches)
 
     @staticmethod
     def from_sim2d(summaries: Sequence[dict]) -> GameResults:
@@ -52,7 +53,8 @@ class GameResults:
         return GameResults(goals=pair("goals").astype(np.int64), ownership=pair("ownership"),
                            passes=pair("passes").astype(np.int64),
                            ownership_losses=pair("ownership_losses").astype(np.int64),
-                           duration_s=np.array([s["duration_s"] for s in summaries], dtype=np.float64))
+                           duration_s=np.array([s["duration_s"] for s in summaries], dtype=np.float64),
+                           catches=pair("catches").astype(np.int64))
 
     @staticmethod
     def concatenate(parts: Sequence[GameResults]) -> GameResults:
@@ -158,7 +160,8 @@ def rate_ci(hits: Any) -> Estimate:
 
 
 METRICS = ("win", "draw", "loss", "ownership", "passes", "ownership_losses", "goals_for", "goals_against",
-           "duration_s", "opponent_ownership", "opponent_passes", "opponent_ownership_losses")
+           "duration_s", "opponent_ownership", "opponent_passes", "opponent_ownership_losses", "catches",
+           "opponent_catches")
 """Names of the summarised metrics (win / draw / loss and ownership as shares 0..1)."""
 
 
@@ -174,6 +177,7 @@ def summarize(results: GameResults) -> dict[str, Estimate]:
         "goals_against": mean_ci(r.goals[:, 1]), "duration_s": mean_ci(r.duration_s),
         "opponent_ownership": mean_ci(r.ownership[:, 1]), "opponent_passes": mean_ci(r.passes[:, 1]),
         "opponent_ownership_losses": mean_ci(r.ownership_losses[:, 1]),
+        "catches": mean_ci(r.catches[:, 0]), "opponent_catches": mean_ci(r.catches[:, 1]),
     }
 
 

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from marladona.env.params import GOALIE_CATCH
 from marladona.evaluate.games import Opponent, play_games
 from marladona.evaluate.metrics import Estimate, GameResults, outcome_counts, summarize
 from marladona.evaluate.scenarios import PlayConfig, Scenario
@@ -57,6 +58,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                    sim2d_pitch: bool = False,
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
                    sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
+                   goalie_catch: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Play every (scenario, opponent) cell and return the ``results.json`` content (every number).
 
@@ -64,7 +66,9 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     ``sim2d_capabilities`` the Sim2D team's movement and kick (``native`` or ``matched``), ``sim2d_record_dir``
     a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``). ``sim2d_pitch``
     plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
-    field level above the checkpoint's, instead of ``field_level``."""
+    field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
+    :data:`marladona.env.params.GOALIE_CATCH`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
+    goalies catch in those games; the Sim2D games keep Sim2D's own rule."""
     from marladona.sim2d.bridge import Scales
     from marladona.train.checkpoint import load_checkpoint
 
@@ -74,6 +78,11 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
             raise ValueError(f"sim2d_pitch and field_level={field_level} exclude each other")
         length, _, goal = Scales().field()
         config = dataclasses.replace(config, env_params=config.env_params.with_top_level(length, goal))
+    if goalie_catch is not None:
+        if goalie_catch not in GOALIE_CATCH:
+            raise ValueError(f"goalie_catch={goalie_catch!r} is not allowed; allowed: {', '.join(GOALIE_CATCH)}")
+        config = dataclasses.replace(config, env_params=config.env_params.replace(
+            goalie_catch=GOALIE_CATCH[goalie_catch]))
     size = config.env.max_team_size if team_size is None else team_size
     cells: list[dict[str, Any]] = []
     for opp in opponents:
@@ -95,7 +104,8 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
-        "field_level": field_level, "sim2d_pitch": sim2d_pitch, "scenarios": [s.name for s in scenarios],
+        "field_level": field_level, "sim2d_pitch": sim2d_pitch,
+        "goalie_catch": list(config.env_params.goalie_catch), "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
         "opponents": [o.name for o in opponents], "play": dataclasses.asdict(play), "cells": cells,
     }

@@ -24,6 +24,8 @@ Versions:
    without it (``saturation_coef`` 0).
 6. The self-play trigger says whether standing red teams count among the adversaries it averages over
    (``selfplay.count_static``, off by default). Every earlier run counted them.
+7. The games' counters hold the goalies' catches (``stats.catches`` in the environment state;
+   ``EnvParams.goalie_catch``, off by default, as every earlier run played). Earlier states start it at 0.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 6
+FORMAT_VERSION = 7
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -89,6 +91,11 @@ def config_v5_to_v6(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "selfplay": {"count_static": True, **selfplay}}
 
 
+def config_v6_to_v7(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 6 to 7: the config is unchanged (the goalie catch's fields default to what earlier runs did)."""
+    return config
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -127,15 +134,22 @@ def state_v5_to_v6(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return state
 
 
+def state_v6_to_v7(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 6 to 7: the games' counters gain ``catches``, taken from ``template`` (zeros: no goalie caught
+    in those runs)."""
+    return _fill_missing(state, template)
+
+
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
                                                                           3: config_v3_to_v4, 4: config_v4_to_v5,
-                                                                          5: config_v5_to_v6}
+                                                                          5: config_v5_to_v6, 6: config_v6_to_v7}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
                                                                                          2: state_v2_to_v3,
                                                                                          3: state_v3_to_v4,
                                                                                          4: state_v4_to_v5,
-                                                                                         5: state_v5_to_v6}
+                                                                                         5: state_v5_to_v6,
+                                                                                         6: state_v6_to_v7}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 

@@ -214,7 +214,8 @@ def _scalars(raw: dict[str, Any], seconds: float, control_dt: float) -> dict[str
     for name, key in (("win", "wins"), ("draw", "draws"), ("loss", "losses")):
         out[f"game/{key}"] = m.pop(key)
         out[f"game/{name}_rate"] = per_game(out[f"game/{key}"])
-    for key in ("goals_for", "goals_against", "ownership", "passes", "ownership_losses"):
+    for key in ("goals_for", "goals_against", "ownership", "passes", "ownership_losses", "catches_for",
+                "catches_against"):
         out[f"game/{key}"] = per_game(m.pop(key))
     out["game/length_s"] = per_game(m.pop("game_steps") * control_dt)
     out["reward/total"] = m.pop("reward") / max(steps, 1.0)

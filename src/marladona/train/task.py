@@ -226,6 +226,8 @@ def game_outcomes(info: dict, done: jax.Array, mask: jax.Array) -> dict[str, jax
     stats = {k: totals[k] for k in ("games", "wins", "draws", "losses", "goals_for", "goals_against", "ownership",
                                     "passes", "ownership_losses")}
     stats["game_steps"] = totals["duration_s"]  # control period 1: the duration in control steps
+    caught = info["episode"].catches.astype(jnp.float32) * done[:, None].astype(jnp.float32)
+    stats["catches_for"], stats["catches_against"] = jnp.sum(caught[:, 0]), jnp.sum(caught[:, 1])
     maskf = mask.astype(jnp.float32)
     num_blue = mask.shape[1]
     for name, term in info["reward_terms"].items():
