@@ -2,11 +2,11 @@
 wall time.
 
 Every ``--eval-every`` iterations the current policy plays ``--eval-games`` deterministic 3v3 games against the
-bot on the full-size field (the highest field level); the result is appended to ``<run-dir>/time_to_skill.jsonl``
-together with the training wall time so far (the sum of the iterations' times, evaluations excluded). The run
-is an ordinary training run (checkpoints, metrics, TensorBoard), so it can be resumed with ``--resume``. At the
-end (or with ``--export-only``) the checkpoint with the best evaluation is exported, policy only, to
-``--export`` (default ``pretrained/3v3``).
+bot (or ``--eval-opponent``, e.g. ``formation``) on the full-size field (the highest field level); the result
+is appended to ``<run-dir>/time_to_skill.jsonl`` together with the training wall time so far (the sum of the
+iterations' times, evaluations excluded). The run is an ordinary training run (checkpoints, metrics,
+TensorBoard), so it can be resumed with ``--resume``. At the end (or with ``--export-only``) the checkpoint with
+the best evaluation is exported, policy only, to ``--export`` (default ``pretrained/3v3``).
 
     nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
     python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it
@@ -43,8 +43,9 @@ def _curve(run_dir: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
 
 
-def make_hook(eval_every: int, eval_games: int, budget_s: float):
-    """Evaluate every ``eval_every`` iterations and stop once ``budget_s`` seconds of training have run."""
+def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str = "bot"):
+    """Evaluate against ``opponent`` every ``eval_every`` iterations and stop once ``budget_s`` seconds of training
+    have run."""
 
     def hook(run_dir: Path, iteration: int, state, scalars: dict) -> None:
         train_s = sum(m["perf/iteration_s"] for m in read_metrics(run_dir))
@@ -52,8 +53,9 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float):
         if iteration % eval_every and not stop:
             return
         config = _saved_config(run_dir)
-        result = evaluate_policy(state.params, config, opponent="bot", games=eval_games, seed=12345)
-        row = {"iteration": iteration, "train_s": round(train_s, 1), "win_rate": result["win_rate"],
+        result = evaluate_policy(state.params, config, opponent=opponent, games=eval_games, seed=12345)
+        row = {"iteration": iteration, "train_s": round(train_s, 1), "opponent": opponent,
+               "win_rate": result["win_rate"],
                "win": result["win"], "draw": result["draw"], "loss": result["loss"],
                "goals_for": result["goals_for"], "goals_against": result["goals_against"],
                "train_win_rate": scalars.get("game/win_rate"), "stage": scalars.get("curriculum/stage"),
@@ -61,7 +63,7 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float):
         with open(run_dir / CURVE, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(f"[time-to-skill] iteration {iteration}, {train_s / 60:.1f} min of training: "
-              f"{100 * result['win_rate']:.1f} % wins vs the bot (W/D/L {result['win']}/{result['draw']}/"
+              f"{100 * result['win_rate']:.1f} % wins vs {opponent} (W/D/L {result['win']}/{result['draw']}/"
               f"{result['loss']})", flush=True)
         if iteration % config.checkpoint_every:  # the runner did not checkpoint this one
             save_run_checkpoint(run_dir, config, state, iteration)
@@ -161,6 +163,9 @@ def main() -> None:
                     help="teams whose goalie (slot 0) catches the ball in its penalty area, as in Sim2D "
                          "(EnvParams.goalie_catch; red: the adversary's keeper only); the evaluations play the "
                          "same rule")
+    ap.add_argument("--sim2d-kick", choices=tuple(GOALIE_CATCH), default="none",
+                    help="teams whose agents kick as Sim2D players: the whole kick disc, the command reached at "
+                         "once (EnvParams.sim2d_kick; red: the adversary's); the evaluations play the same rule")
     ap.add_argument("--selfplay-share", type=float, default=None,
                     help="share of the games against the self-play buffer in the last stage (the last entry of "
                          f"SelfPlayConfig.share; default {TrainConfig().selfplay.share[-1]})")
@@ -174,6 +179,10 @@ def main() -> None:
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
     ap.add_argument("--eval-games", type=int, default=200)
+    ap.add_argument("--adversary", default=TrainConfig().adversary,
+                    help="scripted red team of the training games (TrainConfig.adversary; e.g. bot+formation)")
+    ap.add_argument("--eval-opponent", default="bot",
+                    help="the evaluations' opponent, a scripted adversary (default bot); it ranks the export")
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
     ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
     args = ap.parse_args()
@@ -207,6 +216,7 @@ def main() -> None:
               "drawn": (None, None), "top": (env_params.field_level_max, env_params.ball_level_max)}[initial]
     config = TrainConfig(run_dir=args.run_dir, num_envs=args.num_envs, seed=args.seed, iterations=10**7,
                          static_share=static_share, devices=args.devices, init_from=args.init_from,
+                         adversary=args.adversary,
                          initial_stage=args.initial_stage,
                          initial_field_level=levels[0], initial_ball_level=levels[1],
                          ppo=dataclasses.replace(TrainConfig().ppo, num_epochs=args.num_epochs,
@@ -217,7 +227,8 @@ def main() -> None:
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1],
                              dense_scale=0.0 if args.sparse else env_params.dense_scale,
-                             goalie_catch=GOALIE_CATCH[args.goalie_catch]),
+                             goalie_catch=GOALIE_CATCH[args.goalie_catch],
+                             sim2d_kick=GOALIE_CATCH[args.sim2d_kick]),
                          stages=stage_config,
                          selfplay=selfplay,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
@@ -225,7 +236,7 @@ def main() -> None:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)
     run_dir = Path(args.resume or args.run_dir)
     try:
-        train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0)])
+        train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0, args.eval_opponent)])
     except _StopAfter:
         pass
     print(json.dumps(export_best(run_dir, Path(args.export))))

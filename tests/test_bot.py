@@ -9,7 +9,7 @@ import pytest
 
 import marladona
 from marladona.env import physics
-from marladona.policy.bot import BotParams, bot_policy, disc_to_square
+from marladona.policy.bot import BotParams, bot_policy, disc_to_square, formation_policy
 
 DT_CONTROL = 0.08
 
@@ -194,3 +194,70 @@ def test_training_bot_scales_its_commands_to_the_environment():
     np.testing.assert_array_equal(got, want)
     stale = np.asarray(bot_policy(None, obs.actor, params, BotParams()))
     assert np.abs(got - stale).max() > 0.05
+
+
+def _line_state(env, params, ball, dribbler):
+    """3v3 on field level 3: red's keeper at home, its field players off their line; blue's one field player at
+    ``dribbler`` (None: far from the ball), blue's others standing back."""
+    blue = np.array([[-2.5, 0.0, 0.0], dribbler or (-2.0, 1.5, 0.0), (-2.0, -1.5, 0.0)], np.float32)
+    red = np.array([[2.5, 0.0, np.pi], [0.6, 1.2, np.pi], [0.4, -1.3, np.pi]], np.float32)
+    return env.make_state(np.concatenate([blue, red])[None], np.array([ball], np.float32), np.array([[3, 3]]),
+                          field_level=3, params=params)
+
+
+def _red_plays(policy, params):
+    return lambda o: policy(None, o, params).at[:, :3].set(0.0)   # blue stands still
+
+
+def test_formation_field_players_hold_their_line_while_an_opponent_has_the_ball():
+    """The formation bot's field players do not run at a ball a nearer opponent holds: they stand on HELIOS's
+    centre-back line for that ball (BotParams line_*, in red's frame), one each side, while the pressing bot's
+    closest field player goes for the ball."""
+    env, params = _env(3)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
+    ball = (-0.3, 0.25)
+    state = _line_state(env, params, ball, dribbler=(-0.45, 0.25, 0.0))
+    end = _rollout(env, params, state, 8.0, _red_plays(formation_policy, params))
+    p, hl, hw = BotParams(), params.field_lengths[3] / 2, params.field_width / 2
+    bx, by = -ball[0], -ball[1]                               # the ball in red's team frame (point reflection)
+    home = [(-(p.line_depth * hl + p.line_follow_x * bx), -(side * p.line_width * hw + p.line_follow_y * by))
+            for side in (1.0, -1.0)]                          # back in the world frame
+    got = sorted(np.asarray(end.pose[0, 4:, :2]).tolist(), key=lambda q: q[1])
+    np.testing.assert_allclose(got, sorted(home, key=lambda q: q[1]), atol=0.08)
+    assert min(np.hypot(q[0] - ball[0], q[1] - ball[1]) for q in got) > 0.5
+    np.testing.assert_allclose(np.asarray(end.ball_pos[0]), ball, atol=1e-3)   # nobody touched the ball
+    pressed = _rollout(env, params, state, 4.0, _red_plays(bot_policy, params))
+    assert min(np.hypot(*(np.asarray(pressed.pose[0, k, :2]) - ball)) for k in (4, 5)) < 0.35
+
+
+def test_formation_field_player_chases_a_ball_it_reaches_first():
+    """With no opponent near a loose ball, the formation bot's closest field player leaves the line for it and
+    the other one stays on the line."""
+    env, params = _env(3)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
+    ball = (0.2, 0.6)
+    state = _line_state(env, params, ball, dribbler=None)
+    end = _rollout(env, params, state, 5.0, _red_plays(formation_policy, params))
+    d = sorted(float(np.hypot(*(np.asarray(end.pose[0, k, :2]) - np.asarray(end.ball_pos[0])))) for k in (4, 5))
+    assert d[0] < 0.35 and d[1] > 0.6
+
+
+def test_mixtures_of_adversaries_give_each_game_one_policy():
+    """'bot+static' plays the bot in even games and stands still in odd ones, for every agent of the game; an
+    unknown part names itself and the known adversaries."""
+    from marladona.train.adversary import get_adversary
+
+    env, params = _env(2)
+    _, obs = env.reset(jax.random.split(jax.random.PRNGKey(4), 6), params)
+    mixed = np.asarray(get_adversary("bot+static")(jax.random.PRNGKey(0), obs.actor, params))
+    bot = np.asarray(bot_policy(None, obs.actor, params))
+    np.testing.assert_array_equal(mixed[0::2], bot[0::2])
+    np.testing.assert_array_equal(mixed[1::2], 0.0)
+    assert np.abs(bot[1::2]).max() > 0.1
+    with pytest.raises(ValueError, match=r"unknown adversary 'nope' in 'bot\+nope'.*formation"):
+        get_adversary("bot+nope")
+    from marladona.train.config import TrainConfig
+
+    assert TrainConfig(adversary="bot+formation").adversary == "bot+formation"
+    with pytest.raises(ValueError, match=r"TrainConfig.adversary='bot\+nope'"):
+        TrainConfig(adversary="bot+nope")

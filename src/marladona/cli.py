@@ -38,7 +38,8 @@ class EvaluateArgs:
     """Comma-separated scenarios (ball spawn): offensive (deep in blue's half), equal (centre), defensive (deep in
     red's half), or all."""
     opponents: str = "bot"
-    """Comma-separated red teams: bot, static, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; every
+    """Comma-separated red teams: bot (the pressing bot), formation (the bot holding a line, as HELIOS does),
+    static, a '+'-joined mixture of them, self (the checkpoint itself), sim2d (needs --sim2d-team-cmd; every
     kick-off becomes a drop ball in the scenario) or checkpoint directories. --opponent is the same option."""
     games: int = 100
     """Games per scenario and opponent."""
@@ -56,6 +57,9 @@ class EvaluateArgs:
     """Whose goalie (slot 0) catches the ball in its penalty area in the games against our adversaries
     (EnvParams.goalie_catch; red: the adversary's keeper): 'checkpoint' keeps the training configuration's rule.
     Sim2D games keep Sim2D's own rule."""
+    sim2d_kick: Literal["checkpoint", "none", "red", "blue", "both"] = "checkpoint"
+    """Whose agents kick as Sim2D players (the whole kick disc, the command reached at once;
+    EnvParams.sim2d_kick) in the games against our adversaries: 'checkpoint' keeps the training configuration's."""
     sim2d_team_cmd: str = ""
     """Opponent sim2d: the shell command that starts the Sim2D team (e.g. a HELIOS start script)."""
     sim2d_games: int | None = None
@@ -159,7 +163,8 @@ def _evaluate(argv: list[str]) -> int:
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
                                 play=args.play, progress=progress,
-                                goalie_catch=None if args.goalie_catch == "checkpoint" else args.goalie_catch)
+                                goalie_catch=None if args.goalie_catch == "checkpoint" else args.goalie_catch,
+                                sim2d_kick=None if args.sim2d_kick == "checkpoint" else args.sim2d_kick)
     if args.out:
         files = write_report(report, args.out)
     if args.json:
@@ -167,7 +172,7 @@ def _evaluate(argv: list[str]) -> int:
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
         line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
                     field_level=report["field_level"], sim2d_pitch=report["sim2d_pitch"],
-                    goalie_catch=report["goalie_catch"], play=report["play"],
+                    goalie_catch=report["goalie_catch"], sim2d_kick=report["sim2d_kick"], play=report["play"],
                     cells=cells)
         print(json.dumps(line))
     else:

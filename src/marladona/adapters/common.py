@@ -22,7 +22,7 @@ from marladona.env.params import EnvParams
 from marladona.env.soccer import SoccerEnv
 from marladona.env.state import AgentObs
 from marladona.policy.interface import join_teams
-from marladona.train.adversary import ADVERSARIES, get_adversary
+from marladona.train.adversary import ADVERSARIES, get_adversary, is_adversary
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,9 +42,9 @@ class AdapterConfig:
         check_int("AdapterConfig.team_size", self.team_size, 1, 11)
         check_int("AdapterConfig.num_neighbours", self.num_neighbours, 1, 11)
         check_int("AdapterConfig.history", self.history, 1, 16)
-        if self.opponent is not None and self.opponent not in ADVERSARIES:
+        if self.opponent is not None and not is_adversary(self.opponent):
             raise ValueError(f"AdapterConfig.opponent={self.opponent!r} is not a registered adversary; allowed: "
-                             f"{sorted(ADVERSARIES)} or None")
+                             f"{sorted(ADVERSARIES)}, several of them joined with '+', or None")
 
     def env(self, auto_reset: bool) -> SoccerEnv:
         return SoccerEnv(EnvConfig(max_team_size=self.team_size, num_neighbours=self.num_neighbours,

@@ -60,7 +60,8 @@ _BALL_SPAWN = (
 
 GOALIE_CATCH: dict[str, tuple[bool, bool]] = {"none": (False, False), "red": (False, True), "blue": (True, False),
                                               "both": (True, True)}
-"""Named settings of ``EnvParams.goalie_catch`` (blue, red) for command lines: "red" is the adversary's keeper."""
+"""Named settings of ``EnvParams.goalie_catch`` (blue, red) for command lines: "red" is the adversary's keeper.
+The same names set ``EnvParams.sim2d_kick`` (whose agents kick as Sim2D players)."""
 
 
 @struct.dataclass
@@ -193,6 +194,13 @@ class EnvParams:
     its own team (Sim2D's back-pass rule), it is caught: it comes to rest just in front of the goalie, toward the
     other goal, and every opponent within ``catch_clear_radius`` of it is moved out to that distance, at rest
     (Sim2D's free kick). Off for both (the default): no catch, and the step computes nothing for it. Static."""
+    sim2d_kick: tuple[bool, bool] = struct.field(pytree_node=False, default=(False, False))
+    """Teams (blue, red) whose agents kick as Sim2D players do: the ball is kickable anywhere within
+    ``kick_radius`` of the agent's centre (Sim2D's kickable area is a disc; ours a box in front,
+    ``kick_half_width``), and a kick sets the ball's velocity to the command in one substep instead of pulling it
+    there with ``kick_gain`` (a Sim2D kick is one impulse). The command itself is the same (body frame, the
+    same speeds). A training opponent that contests the ball as HELIOS does in our Sim2D games; off for both
+    (the default). Static."""
     catch_reach: float = 0.193
     """Centre-to-centre distance (m) within which a goalie catches: Sim2D's catchable area (1.2 m) beyond the
     bodies' surfaces at our sizes (3.67 m in Sim2D units, 1/19 scale; docs/sim2d.md)."""
@@ -308,9 +316,10 @@ class EnvParams:
                      "collision_radius", "post_collision_radius", "collision_out_margin", "out_respawn_inset",
                      "catch_reach", "catch_area_length", "catch_area_half_width"):
             check_range(f"EnvParams.{name}", getattr(self, name), 0.0, None)
-        if (len(self.goalie_catch) != 2
-                or not all(isinstance(v, (bool, np.bool_)) for v in self.goalie_catch)):
-            raise ValueError(f"EnvParams.goalie_catch={self.goalie_catch!r} must be two booleans (blue, red)")
+        for name in ("goalie_catch", "sim2d_kick"):
+            value = getattr(self, name)
+            if len(value) != 2 or not all(isinstance(v, (bool, np.bool_)) for v in value):
+                raise ValueError(f"EnvParams.{name}={value!r} must be two booleans (blue, red)")
         # the caught ball rests in front of the goalie, outside every opponent moved to the clear radius
         check_range("EnvParams.catch_clear_radius", self.catch_clear_radius, self.agent_radius + self.ball_radius,
                     None)

@@ -8,7 +8,9 @@ One substep (``dt``):
 1. Actuation. The velocity controller of every active agent applies a body-frame force
    ``force_gain * (v_cmd - v)`` and a torque ``torque_gain * (w_cmd - w)``. Agents under external control get their
    velocity imposed instead. Agents whose kickable area holds the ball push it with
-   ``kick_gain * (v_kick - v_ball)`` (summed over kickers). Velocities are integrated (explicit Euler).
+   ``kick_gain * (v_kick - v_ball)`` (summed over kickers; the agents of a team in ``EnvParams.sim2d_kick``
+   reach the whole kick disc and set the ball to their command in one substep). Velocities are integrated
+   (explicit Euler).
 2. Rolling resistance: the ball's velocity decays at rate ``ball_damping`` (exact exponential).
 3. Contacts: agent-agent, agent-ball, disc-wall and disc-post, solved as rigid contacts on the velocity level
    by projected Jacobi iterations with accumulated impulses: non-penetration (speculative for approaching
@@ -81,12 +83,21 @@ def kickable(bodies: Bodies, active: jax.Array, params: EnvParams) -> jax.Array:
 
 
 def _kickable(bodies: Bodies, c: jax.Array, s: jax.Array, active: jax.Array, params: EnvParams) -> jax.Array:
-    """:func:`kickable` given the agents' ``cos`` and ``sin`` of yaw ``c``, ``s`` (computed once per substep)."""
+    """:func:`kickable` given the agents' ``cos`` and ``sin`` of yaw ``c``, ``s`` (computed once per substep).
+    Agents of a team in ``params.sim2d_kick`` reach the whole disc of ``kick_radius``."""
     dx = bodies.bx[None] - bodies.x
     dy = bodies.by[None] - bodies.y
     xb = c * dx + s * dy
     yb = -s * dx + c * dy
-    return active & (dx * dx + dy * dy < params.kick_radius ** 2) & (xb > 0) & (jnp.abs(yb) < params.kick_half_width)
+    front = (xb > 0) & (jnp.abs(yb) < params.kick_half_width)
+    if any(params.sim2d_kick):
+        front = front | _sim2d_kickers(bodies.x.shape[0], params)
+    return active & (dx * dx + dy * dy < params.kick_radius ** 2) & front
+
+
+def _sim2d_kickers(num_agents: int, params: EnvParams) -> np.ndarray:
+    """``[A, 1]`` bool (static): the agents of the teams in ``params.sim2d_kick`` (blue the first half)."""
+    return np.repeat(np.asarray(params.sim2d_kick, bool), num_agents // 2)[:, None]
 
 
 def with_trig(b: Bodies) -> Bodies:
@@ -119,11 +130,16 @@ def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Arra
     kvx = c * cmd.kx - s * cmd.ky
     kvy = s * cmd.kx + c * cmd.ky
     gain = params.kick_gain / params.ball_mass * dt
-    fx = jnp.sum(jnp.where(kick, kvx - b.bvx[None], 0.0), axis=0)
-    fy = jnp.sum(jnp.where(kick, kvy - b.bvy[None], 0.0), axis=0)
+    if any(params.sim2d_kick):  # a Sim2D kick reaches the command in one substep
+        gain = jnp.where(_sim2d_kickers(b.x.shape[0], params), 1.0, gain)
+        fx = jnp.sum(jnp.where(kick, gain * (kvx - b.bvx[None]), 0.0), axis=0)
+        fy = jnp.sum(jnp.where(kick, gain * (kvy - b.bvy[None]), 0.0), axis=0)
+    else:
+        fx = gain * jnp.sum(jnp.where(kick, kvx - b.bvx[None], 0.0), axis=0)
+        fy = gain * jnp.sum(jnp.where(kick, kvy - b.bvy[None], 0.0), axis=0)
     decay = jnp.exp(-ball_damping * dt)
-    bvx = (b.bvx + gain * fx) * decay
-    bvy = (b.bvy + gain * fy) * decay
+    bvx = (b.bvx + fx) * decay
+    bvy = (b.bvy + fy) * decay
     return b._replace(vx=vx, vy=vy, w=w, bvx=bvx, bvy=bvy)
 
 

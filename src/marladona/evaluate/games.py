@@ -27,11 +27,8 @@ from marladona.evaluate.metrics import GameResults, outcome_counts
 from marladona.evaluate.scenarios import PlayConfig, Scenario, play_env
 from marladona.policy.gee import ActorCritic
 from marladona.policy.interface import join_teams
-from marladona.train.adversary import ADVERSARIES, get_adversary
+from marladona.train.adversary import ADVERSARIES, get_adversary, is_adversary
 from marladona.train.config import TrainConfig
-
-SCRIPTED = tuple(ADVERSARIES)
-"""Scripted adversaries (the registry's names)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,7 +48,7 @@ def parse_opponents(text: str) -> list[Opponent]:
     adversary, ``self`` nor ``sim2d`` must be an existing checkpoint or run directory."""
     out = []
     for name in dict.fromkeys(n.strip() for n in text.split(",") if n.strip()):
-        if name in ADVERSARIES:
+        if is_adversary(name):
             out.append(Opponent(name, "scripted"))
         elif name == "self":
             out.append(Opponent("self", "checkpoint"))

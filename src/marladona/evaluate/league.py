@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from marladona.evaluate.games import SCRIPTED
 from marladona.evaluate.metrics import GameResults
+from marladona.train.adversary import is_adversary
 
 FORMAT = "marladona-league"
 VERSION = 1
@@ -79,7 +79,7 @@ def pairings(participants: Sequence[str]) -> list[tuple[str, str]]:
     """(blue, red) pairs of a round robin: a checkpoint is blue against a scripted or Sim2D team; the Sim2D team
     is always red; scripted teams do not meet each other, and of them only the bot meets the Sim2D team."""
     def rank(p: str) -> int:
-        return 2 if p == "sim2d" else 1 if p in SCRIPTED else 0
+        return 2 if p == "sim2d" else 1 if is_adversary(p) else 0
 
     pairs = []
     for x, y in itertools.combinations(participants, 2):

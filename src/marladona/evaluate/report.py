@@ -58,7 +58,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                    sim2d_pitch: bool = False,
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
                    sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
-                   goalie_catch: str | None = None,
+                   goalie_catch: str | None = None, sim2d_kick: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Play every (scenario, opponent) cell and return the ``results.json`` content (every number).
 
@@ -68,7 +68,8 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
     field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
     :data:`marladona.env.params.GOALIE_CATCH`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
-    goalies catch in those games; the Sim2D games keep Sim2D's own rule."""
+    goalies catch in those games, ``sim2d_kick`` (a key of the same table; default the checkpoint's) whose agents
+    kick as Sim2D players there; the Sim2D games keep Sim2D's own rules."""
     from marladona.sim2d.bridge import Scales
     from marladona.train.checkpoint import load_checkpoint
 
@@ -78,11 +79,12 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
             raise ValueError(f"sim2d_pitch and field_level={field_level} exclude each other")
         length, _, goal = Scales().field()
         config = dataclasses.replace(config, env_params=config.env_params.with_top_level(length, goal))
-    if goalie_catch is not None:
-        if goalie_catch not in GOALIE_CATCH:
-            raise ValueError(f"goalie_catch={goalie_catch!r} is not allowed; allowed: {', '.join(GOALIE_CATCH)}")
-        config = dataclasses.replace(config, env_params=config.env_params.replace(
-            goalie_catch=GOALIE_CATCH[goalie_catch]))
+    for name, value in (("goalie_catch", goalie_catch), ("sim2d_kick", sim2d_kick)):
+        if value is None:
+            continue
+        if value not in GOALIE_CATCH:
+            raise ValueError(f"{name}={value!r} is not allowed; allowed: {', '.join(GOALIE_CATCH)}")
+        config = dataclasses.replace(config, env_params=config.env_params.replace(**{name: GOALIE_CATCH[value]}))
     size = config.env.max_team_size if team_size is None else team_size
     cells: list[dict[str, Any]] = []
     for opp in opponents:
@@ -105,7 +107,8 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
         "field_level": field_level, "sim2d_pitch": sim2d_pitch,
-        "goalie_catch": list(config.env_params.goalie_catch), "scenarios": [s.name for s in scenarios],
+        "goalie_catch": list(config.env_params.goalie_catch), "sim2d_kick": list(config.env_params.sim2d_kick),
+        "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},
         "opponents": [o.name for o in opponents], "play": dataclasses.asdict(play), "cells": cells,
     }

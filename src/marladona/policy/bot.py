@@ -23,6 +23,14 @@ Roles, decided independently by every agent from what it observes (itself plus i
 * **defender**: every other agent goes to the midpoint between the ball and its own goal centre, kept apart
   from observed teammates by a short-range repulsion.
 
+**Formation style** (``BotParams.formation``, :func:`formation_policy`), modelled on how HELIOS (helios-base)
+plays 3v3, where its line-up is a goalie and its two centre backs: the keeper is as above; the other agents
+stand in one line across the pitch whose depth and lateral shift follow the ball (``line_*``, a least-squares
+fit of the centre backs' positions in helios-base's normal formation), ordered by their y. A field player leaves
+the line for the ball only when it can have it kickable within ``chase_time``, or when it is its team's closest field
+player and no opponent is nearer by more than ``chase_margin`` (HELIOS's intercept rule). So unlike the
+pressing bot, whose closest field player always runs at the ball, it lets an opponent dribble up to its line.
+
 The shot target is the point of the opponent goal mouth (``shot_candidates`` points spread over
 ``shot_spread`` of the goal half width) whose segment from the ball passes farthest from the observed
 opponents, preferring the centre when several are clear.
@@ -79,6 +87,8 @@ class BotParams:
     """Commanded ball speed at kick k_x = +-1 (m/s)."""
     kick_speed_lateral: float = 1.0
     """Commanded ball speed at kick k_y = +-1 (m/s)."""
+    kick_radius: float = 0.2
+    """Centre distance (m) within which the ball is kickable (EnvParams.kick_radius)."""
     # --- behaviour ---------------------------------------------------------------------------------------
     pos_gain: float = 4.0
     """Position error to velocity command (m/s per m), saturated at the speed limits."""
@@ -122,12 +132,34 @@ class BotParams:
     approach_speed: float = 0.05
     """The keeper predicts where the ball crosses its goal line when the ball moves toward the goal faster than
     this (m/s); it also floors the closing speed of that prediction."""
+    # --- formation style (``formation=True``: :func:`formation_policy`) -----------------------------------
+    formation: bool = struct.field(pytree_node=False, default=False)
+    """Field players hold a line and chase the ball only when they reach it first (static; see the module
+    docstring). False: the pressing bot."""
+    line_depth: float = -0.35
+    """The line's x with the ball on the centre spot, as a fraction of the half length (HELIOS's centre backs
+    in its normal formation, least-squares fit: -18.4 m of 52.5 m)."""
+    line_follow_x: float = 0.48
+    """The line moves this many metres forward per metre the ball moves forward (HELIOS: 0.48)."""
+    line_width: float = 0.166
+    """Neighbouring field players stand twice this fraction of the half width apart (HELIOS's centre backs:
+    +-5.6 m of 34 m)."""
+    line_follow_y: float = 0.32
+    """The line shifts this many metres sideways per metre the ball moves sideways (HELIOS: 0.32)."""
+    line_max_y: float = 0.9
+    """A field player's line position stays within this fraction of the half width."""
+    chase_time: float = 0.3
+    """A field player that can have the ball within its kick radius in this time at its top forward speed
+    always chases it (s; HELIOS: 3 cycles of 0.1 s to a kickable ball) ..."""
+    chase_margin: float = 0.3
+    """... and the team's closest field player chases it unless the closest opponent is nearer by more than this
+    time at that speed (s; HELIOS: 3 cycles); every other field player holds its line position."""
 
     @classmethod
     def from_env(cls, env_params, **overrides) -> BotParams:
         """Bot constants matching an :class:`marladona.env.params.EnvParams` (speed limits, kick speeds)."""
         names = ("ref_half_length", "ref_half_width", "max_speed_forward", "max_speed_backward",
-                 "max_speed_lateral", "max_yaw_rate", "kick_speed_forward", "kick_speed_lateral")
+                 "max_speed_lateral", "max_yaw_rate", "kick_speed_forward", "kick_speed_lateral", "kick_radius")
         values = {n: getattr(env_params, n) for n in names}
         values.update(overrides)
         return cls(**values)
@@ -226,7 +258,14 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     closest_to_ball = d_ball_self < jnp.min(d_ball_mates, axis=-1)
     closest_field_player = d_ball_self < jnp.min(jnp.where(mate_keeper, big, d_ball_mates), axis=-1)
     keeper_rush = (is_keeper & closest_to_ball & (d_ball_self < p.rush_distance) & (bx < -p.rush_line))
-    is_attacker = (~is_keeper & closest_field_player) | keeper_rush
+    if p.formation:
+        d_ball_opps = jnp.min(jnp.where(omask, jnp.hypot(ox - bx[..., None], oy - by[..., None]), big), axis=-1)
+        reach = p.max_speed_forward
+        chases = (d_ball_self <= p.kick_radius + p.chase_time * reach) | (
+            closest_field_player & (d_ball_self < d_ball_opps + p.chase_margin * reach))
+        is_attacker = (~is_keeper & chases) | keeper_rush
+    else:
+        is_attacker = (~is_keeper & closest_field_player) | keeper_rush
 
     # --- shot target: the clearest point of the opponent goal mouth --------------------------------------
     k = p.shot_candidates
@@ -269,8 +308,18 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     dmx, dmy = x[..., None] - mx, y[..., None] - my
     dm = jnp.maximum(jnp.hypot(dmx, dmy), _MIN_SEPARATION)
     push = jnp.where(mmask, p.separation_gain * jnp.maximum(p.separation_distance - dm, 0.0) / dm, 0.0)
-    dfx_t = 0.5 * (bx - hl) - x + jnp.sum(push * dmx, axis=-1)
-    dfy_t = 0.5 * by - y + jnp.sum(push * dmy, axis=-1)
+    if p.formation:
+        # one line across the pitch, its players in the order of their y, centred on the ball's side
+        field_mate = mmask & ~mate_keeper
+        rank = jnp.sum(field_mate & (my < y[..., None]), axis=-1)
+        n_field = 1 + jnp.sum(field_mate, axis=-1)
+        offset = (rank - 0.5 * (n_field - 1)) * 2.0 * p.line_width * hw
+        home_x = p.line_depth * hl + p.line_follow_x * bx
+        home_y = jnp.clip(offset + p.line_follow_y * by, -p.line_max_y * hw, p.line_max_y * hw)
+    else:
+        home_x, home_y = 0.5 * (bx - hl), 0.5 * by   # midway between the ball and the own goal centre
+    dfx_t = home_x - x + jnp.sum(push * dmx, axis=-1)
+    dfy_t = home_y - y + jnp.sum(push * dmy, axis=-1)
     dpx, dpy = _to_body(dfx_t, dfy_t, s, c)
 
     # --- compose ----------------------------------------------------------------------------------------
@@ -285,3 +334,9 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     components = {"velocity": (ax, ay), "yaw_rate": (aw,), "kick": (akx, aky)}
     act = jnp.stack([c for entry in ACTION_LAYOUT for c in components[entry.name]], axis=-1)
     return jnp.where(active[..., None], jnp.nan_to_num(act), 0.0)
+
+
+def formation_policy(key: jax.Array | None, obs: AgentObs, env_params) -> jax.Array:
+    """The bot in its formation style (``BotParams(formation=True)``), modelled on HELIOS's 3v3 line-up (a goalie
+    and two centre backs): :func:`bot_policy` with ``BotParams.from_env(env_params, formation=True)``."""
+    return bot_policy(key, obs, env_params, BotParams.from_env(env_params, formation=True))

@@ -259,7 +259,9 @@ class TrainConfig:
     The numbers depend on the count (each device draws its own games), so the run records it and a resume
     keeps it; pass 1 for results that do not depend on the machine's core count."""
     adversary: str = "bot"
-    """Policy of the red team: 'bot' (the heuristic bot) or 'static' (red stands still and never kicks)."""
+    """Policy of the red team: 'bot' (the pressing heuristic bot), 'formation' (the bot holding a line, as HELIOS
+    does), 'static' (red stands still and never kicks), or several joined with '+' ('bot+formation': the games
+    alternate between them, each game one of them throughout)."""
     static_share: float = 1.0
     """Share of the games (the first ones of the batch) whose red team stands still instead of playing
     ``adversary``, in stage 0 (``stages.static_share`` sets it for the later stages): easy games in which the
@@ -316,10 +318,11 @@ class TrainConfig:
         check_int("TrainConfig.initial_stage", self.initial_stage, 0, self.stages.num_stages)
         check_int("TrainConfig.checkpoint_every", self.checkpoint_every, 1, 100_000_000)
         check_int("TrainConfig.keep_checkpoints", self.keep_checkpoints, 0, 100_000)
-        from marladona.train.adversary import ADVERSARIES
+        from marladona.train.adversary import ADVERSARIES, is_adversary
 
-        if self.adversary not in ADVERSARIES:
-            raise ValueError(f"TrainConfig.adversary={self.adversary!r} is not one of {sorted(ADVERSARIES)}")
+        if not is_adversary(self.adversary):
+            raise ValueError(f"TrainConfig.adversary={self.adversary!r} is not one of {sorted(ADVERSARIES)} or "
+                             f"several of them joined with '+'")
         samples = self.num_envs * self.env.max_team_size * self.ppo.num_steps
         if self.ppo.num_minibatches > samples:
             raise ValueError(f"PPOConfig.num_minibatches={self.ppo.num_minibatches} exceeds the {samples} agent "
