@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import marladona.parallel as par
-from marladona.env.params import GOALIE_CATCH
+from marladona.env.params import TEAM_CHOICES
 from marladona.evaluate.games import evaluate_policy
 from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
@@ -159,11 +159,11 @@ def main() -> None:
                          "StageConfig.dense_scale 0 in every stage)")
     ap.add_argument("--initial-policies", nargs="+", default=(), metavar="CHECKPOINT",
                     help="checkpoints that fill the self-play buffer at the start (SelfPlayConfig.initial_policies)")
-    ap.add_argument("--goalie-catch", choices=tuple(GOALIE_CATCH), default="none",
+    ap.add_argument("--goalie-catch", choices=tuple(TEAM_CHOICES), default="none",
                     help="teams whose goalie (slot 0) catches the ball in its penalty area, as in Sim2D "
                          "(EnvParams.goalie_catch; red: the adversary's keeper only); the evaluations play the "
                          "same rule")
-    ap.add_argument("--sim2d-kick", choices=tuple(GOALIE_CATCH), default="none",
+    ap.add_argument("--sim2d-kick", choices=tuple(TEAM_CHOICES), default="none",
                     help="teams whose agents kick as Sim2D players: the whole kick disc, the command reached at "
                          "once (EnvParams.sim2d_kick; red: the adversary's); the evaluations play the same rule")
     ap.add_argument("--selfplay-share", type=float, default=None,
@@ -227,8 +227,8 @@ def main() -> None:
                              field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1],
                              dense_scale=0.0 if args.sparse else env_params.dense_scale,
-                             goalie_catch=GOALIE_CATCH[args.goalie_catch],
-                             sim2d_kick=GOALIE_CATCH[args.sim2d_kick]),
+                             goalie_catch=TEAM_CHOICES[args.goalie_catch],
+                             sim2d_kick=TEAM_CHOICES[args.sim2d_kick]),
                          stages=stage_config,
                          selfplay=selfplay,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)

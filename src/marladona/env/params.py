@@ -58,10 +58,10 @@ _BALL_SPAWN = (
 )
 
 
-GOALIE_CATCH: dict[str, tuple[bool, bool]] = {"none": (False, False), "red": (False, True), "blue": (True, False),
+TEAM_CHOICES: dict[str, tuple[bool, bool]] = {"none": (False, False), "red": (False, True), "blue": (True, False),
                                               "both": (True, True)}
-"""Named settings of ``EnvParams.goalie_catch`` (blue, red) for command lines: "red" is the adversary's keeper.
-The same names set ``EnvParams.sim2d_kick`` (whose agents kick as Sim2D players)."""
+"""Named settings of the per-team switches (blue, red) for command lines: ``EnvParams.goalie_catch`` ("red": the
+adversary's keeper catches) and ``EnvParams.sim2d_kick`` ("red": the adversary's agents kick as Sim2D players)."""
 
 
 @struct.dataclass

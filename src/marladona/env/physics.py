@@ -130,7 +130,9 @@ def _actuate(b: Bodies, cmd: Commands, active: jax.Array, ball_damping: jax.Arra
     kvx = c * cmd.kx - s * cmd.ky
     kvy = s * cmd.kx + c * cmd.ky
     gain = params.kick_gain / params.ball_mass * dt
-    if any(params.sim2d_kick):  # a Sim2D kick reaches the command in one substep
+    # A Sim2D kick reaches the command in one substep. Off, the sum is scaled once as it always was, so runs
+    # without the rule stay bit-identical.
+    if any(params.sim2d_kick):
         gain = jnp.where(_sim2d_kickers(b.x.shape[0], params), 1.0, gain)
         fx = jnp.sum(jnp.where(kick, gain * (kvx - b.bvx[None]), 0.0), axis=0)
         fy = jnp.sum(jnp.where(kick, gain * (kvy - b.bvy[None]), 0.0), axis=0)

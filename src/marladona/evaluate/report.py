@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from marladona.env.params import GOALIE_CATCH
+from marladona.env.params import TEAM_CHOICES
 from marladona.evaluate.games import Opponent, play_games
 from marladona.evaluate.metrics import Estimate, GameResults, outcome_counts, summarize
 from marladona.evaluate.scenarios import PlayConfig, Scenario
@@ -67,7 +67,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``). ``sim2d_pitch``
     plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
     field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
-    :data:`marladona.env.params.GOALIE_CATCH`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
+    :data:`marladona.env.params.TEAM_CHOICES`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
     goalies catch in those games, ``sim2d_kick`` (a key of the same table; default the checkpoint's) whose agents
     kick as Sim2D players there; the Sim2D games keep Sim2D's own rules."""
     from marladona.sim2d.bridge import Scales
@@ -82,9 +82,9 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     for name, value in (("goalie_catch", goalie_catch), ("sim2d_kick", sim2d_kick)):
         if value is None:
             continue
-        if value not in GOALIE_CATCH:
-            raise ValueError(f"{name}={value!r} is not allowed; allowed: {', '.join(GOALIE_CATCH)}")
-        config = dataclasses.replace(config, env_params=config.env_params.replace(**{name: GOALIE_CATCH[value]}))
+        if value not in TEAM_CHOICES:
+            raise ValueError(f"{name}={value!r} is not allowed; allowed: {', '.join(TEAM_CHOICES)}")
+        config = dataclasses.replace(config, env_params=config.env_params.replace(**{name: TEAM_CHOICES[value]}))
     size = config.env.max_team_size if team_size is None else team_size
     cells: list[dict[str, Any]] = []
     for opp in opponents:
