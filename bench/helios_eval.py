@@ -5,7 +5,9 @@ Our checkpoint plays blue (side r), HELIOS red (side l), 3v3 by default, in sync
 is a scenario start (:func:`marladona.sim2d.evaluate.run_sim2d_games` with ``scenario``): the ball drawn from
 the scenario's box, every player placed as at a training reset. ``native`` gives the HELIOS players
 rcssserver's movement and kick parameters, ``matched`` our agents' top speed, acceleration and kick speed. Game
-``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions.
+``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions. A game is
+our evaluation game, the paper's: one half of 30 s that the first goal ends (``--halves 2 --half-time 15
+--no-end-on-goal``: two halves of 15 s, play going on after a goal).
 
 Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
 goals, where the ball was in play, HELIOS's goalie catches, both teams' spread), then a final JSON line
@@ -19,7 +21,8 @@ the play cycles, in metres at our scale.
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
 
-    python bench/helios_eval.py [--checkpoint pretrained/3v3] [--games 20] [--half-time 15] [--out DIR]
+    python bench/helios_eval.py [--checkpoint pretrained/3v3] [--games 20] [--half-time 30] [--halves 1]
+                                [--no-end-on-goal] [--out DIR]
 """
 
 from __future__ import annotations
@@ -90,7 +93,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenarios", default="all", help="comma-separated scenarios or all (default: all)")
     ap.add_argument("--modes", default=",".join(MODES), help="comma-separated capabilities: native, matched")
     ap.add_argument("--team-size", type=int, default=3, help="players per team (default 3)")
-    ap.add_argument("--half-time", type=float, default=15.0, help="seconds per half (default 15)")
+    ap.add_argument("--half-time", type=float, default=None,
+                    help="seconds per half (default: EnvParams.episode_length_s, our games' time limit, 30 s)")
+    ap.add_argument("--halves", type=int, default=1, help="halves per game (default 1)")
+    ap.add_argument("--end-on-goal", action=argparse.BooleanOptionalAction, default=True,
+                    help="the first goal ends the game (default: on; with one 30 s half, the game of our "
+                         "evaluation suite and of the paper)")
     ap.add_argument("--seed", type=int, default=0, help="seed of game 0 of each scenario (default 0)")
     ap.add_argument("--helios-dir", default=None, help="helios-base directory (default: $MARLADONA_HELIOS_DIR)")
     ap.add_argument("--game-timeout", type=float, default=600.0, help="wall seconds per game at most")
@@ -98,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     if a.games < 1:
         ap.error(f"--games={a.games} is out of range; allowed >= 1")
+    if not 1 <= a.halves <= 10:
+        ap.error(f"--halves={a.halves} is out of range; allowed 1..10")
+    if a.half_time is not None and not 0.1 <= a.half_time <= 36000.0:
+        ap.error(f"--half-time={a.half_time} is out of range; allowed 0.1..36000")
     if not 1 <= a.team_size <= 11:
         ap.error(f"--team-size={a.team_size} is out of range; allowed 1..11")
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
@@ -119,23 +131,26 @@ def main(argv: list[str] | None = None) -> int:
     total = len(modes) * len(scenarios) * a.games
     done, t0 = 0, time.perf_counter()
     per: dict[str, dict[str, list[dict]]] = {m: {s.name: [] for s in scenarios} for m in modes}
+    game: dict = {}
     for mode in modes:
         for scen in scenarios:
             for i in range(a.games):
                 record = None if a.out is None else os.path.join(a.out, mode, scen.name)
                 r = run_sim2d_games(cmd, 1, blue=a.checkpoint, team_size=a.team_size, half_time_s=a.half_time,
-                                    seed=a.seed + i, game_timeout_s=a.game_timeout, capabilities=mode,
-                                    scenario=scen, record_dir=record, record_start=i)
-                g = r["per_game"][0]
+                                    halves=a.halves, end_on_goal=a.end_on_goal, seed=a.seed + i,
+                                    game_timeout_s=a.game_timeout, capabilities=mode, scenario=scen,
+                                    record_dir=record, record_start=i)
+                g, game = r["per_game"][0], r["format"]
                 per[mode][scen.name].append(g)
                 done += 1
                 print(f"[{done}/{total}] {mode} {scen.name} game {i}: MARLadona {g['score']['r']} - "
                       f"{g['score']['l']} HELIOS, ownership {100 * g['blue']['ownership']:.0f} / "
                       f"{100 * g['red']['ownership']:.0f} %, {g['cycles_per_s'] or 0:.0f} cycles/s, "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)
-    out = {"checkpoint": a.checkpoint, "team_size": a.team_size, "half_time_s": a.half_time,
+    out = {"checkpoint": a.checkpoint, "team_size": a.team_size, **game,
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
-    print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, halves of {a.half_time:g} s; "
+    what = f"{game['halves']} x {game['half_time_s']:g} s" + (", the first goal ends it" if game["end_on_goal"] else "")
+    print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, games of {what}; "
           "W / D / L and ownership in % (ours / HELIOS), goals per game, the share of play with the ball in our "
           "third / the middle / HELIOS's third (%), HELIOS goalie catches per game, spread (mean distance to the "
           "nearest teammate, m at our scale: ours / HELIOS)")

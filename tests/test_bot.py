@@ -261,3 +261,32 @@ def test_mixtures_of_adversaries_give_each_game_one_policy():
     assert TrainConfig(adversary="bot+formation").adversary == "bot+formation"
     with pytest.raises(ValueError, match=r"TrainConfig.adversary='bot\+nope'"):
         TrainConfig(adversary="bot+nope")
+
+
+def test_formation_field_player_cuts_off_a_rolling_ball():
+    """A ball shot past red's line: the formation bot's field player runs to where the ball's predicted path
+    meets it (BotParams.intercept_*, HELIOS's intercept) and clears it; with no prediction (one step of zero
+    time: only a ball already kickable counts) the ball rolls on."""
+    env, params = _env(3)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
+    blue = np.array([[-2.5, 0.0, 0.0], (-2.0, 1.5, 0.0), (-2.0, -1.5, 0.0)], np.float32)
+    red = np.array([[2.5, 0.0, np.pi], [1.0, 0.55, np.pi], [0.7, -1.3, np.pi]], np.float32)
+    state = env.make_state(np.concatenate([blue, red])[None], np.array([[-0.3, 0.1]], np.float32),
+                           np.array([[3, 3]]), field_level=3, ball_vel=np.array([[1.0, 0.0]], np.float32),
+                           params=params)
+
+    def closest_approach(bot):
+        def policy(o):
+            return bot_policy(None, o, params, bot).at[:, :3].set(0.0)
+        d = []
+        s = state
+        for _ in range(12):   # 12 x 0.25 s
+            s = _rollout(env, params, s, 0.25, policy)
+            d.append(float(np.hypot(*(np.asarray(s.pose[0, 4, :2]) - np.asarray(s.ball_pos[0])))))
+        return min(d), float(np.asarray(s.ball_pos[0, 0]))
+
+    bot = BotParams.from_env(params, formation=True)
+    reached, ball_x = closest_approach(bot)
+    assert reached < bot.kick_radius and ball_x < 0.5       # met the ball and sent it back (measured: 0.18 m, -0.04)
+    _, passed_x = closest_approach(bot.replace(intercept_steps=1, intercept_dt=0.0))
+    assert passed_x > 1.2                                     # the ball rolled on past it (measured: 1.43)

@@ -4,7 +4,8 @@ nothing either way.
 
 Runs only where ``MARLADONA_HELIOS_DIR`` points at a built helios-base directory holding ``start.sh`` and
 ``sample_player`` (e.g. ``helios-base/build/bin``); skipped otherwise. Optional:
-``MARLADONA_HELIOS_HALF_TIME`` (seconds per half, default 15).
+``MARLADONA_HELIOS_HALF_TIME`` (seconds per half, default 15). The games are Sim2D-style, two halves with play
+going on after a goal, so that HELIOS meets half time and the second kick-off.
 """
 
 from __future__ import annotations
@@ -34,8 +35,8 @@ def test_helios_plays_a_full_3v3_game(tmp_path, capabilities):
     cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS"
     cmd += " -n {team_size}"
     r = run_sim2d_games(
-        cmd, games=1, team_size=3, half_time_s=half, log_dir=str(tmp_path), game_timeout_s=900,
-        capabilities=capabilities,
+        cmd, games=1, team_size=3, half_time_s=half, halves=2, end_on_goal=False, log_dir=str(tmp_path),
+        game_timeout_s=900, capabilities=capabilities,
     )
     g = r["per_game"][0]
     log = pathlib.Path(g["client_log"]).read_text(errors="replace")
@@ -43,7 +44,8 @@ def test_helios_plays_a_full_3v3_game(tmp_path, capabilities):
     assert not g.get("timed_out")
     assert g["teams"]["l"] == "HELIOS"
     assert log.count("init ok.") == 3  # every HELIOS player was accepted
-    assert g["duration_cycles"] == round(2 * half * 10)  # the game ran to time over
+    assert g["duration_cycles"] == round(2 * half * 10)  # a Sim2D-style game of two halves ran to time over
+    assert g["format"] == {"halves": 2, "half_time_s": half, "end_on_goal": False}
     assert g["red"]["ownership"] > 0.05  # HELIOS found and played the ball
     assert r["win"] + r["draw"] + r["loss"] == 1
     # no protocol complaint of librcsc: unknown parameters, view mismatch, lost commands, parse errors
@@ -59,8 +61,9 @@ def test_helios_plays_from_scenario_starts_and_the_game_is_recorded(tmp_path):
     from marladona.sim2d.rcg import read_rcg
 
     cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
-    r = run_sim2d_games(cmd, games=1, team_size=3, half_time_s=5.0, log_dir=str(tmp_path), game_timeout_s=600,
-                        scenario="defensive", record_dir=str(tmp_path / "games"))
+    r = run_sim2d_games(cmd, games=1, team_size=3, half_time_s=5.0, halves=2, end_on_goal=False,
+                        log_dir=str(tmp_path), game_timeout_s=600, scenario="defensive",
+                        record_dir=str(tmp_path / "games"))
     g = r["per_game"][0]
     assert not g.get("timed_out") and g["duration_cycles"] == 100
     assert r["client_warnings"] == []

@@ -110,7 +110,7 @@ def test_served_game_is_recorded_as_rcg_and_replay(tmp_path):
 
 def _scripted_games(monkeypatch, calls: list[dict]) -> None:
     """``run_sim2d_games`` as ``marladona evaluate`` calls it, but in the kinematic world with blue idle and
-    halves of 1 s (the games are real, the world cheap); ``calls`` collects the arguments."""
+    a game of 1 s (the games are real, the world cheap); ``calls`` collects the arguments."""
     import marladona.sim2d.evaluate as sim2d_evaluate
 
     real = sim2d_evaluate.run_sim2d_games
@@ -142,6 +142,8 @@ def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, 
     report = json.loads((out / "results.json").read_text())
     assert [c["scenario"] for c in report["cells"]] == ["offensive", "equal", "defensive"]
     assert all(c["capabilities"] == "matched" and c["games"] == 1 for c in report["cells"])
+    # the evaluation game: one half ended by the first goal, as the suite's other games
+    assert all(c["game"]["halves"] == 1 and c["game"]["end_on_goal"] for c in report["cells"])
     assert report["sim2d_capabilities"] == "matched"
     for name, scen in SCENARIOS.items():
         log = read_rcg(out / "sim2d" / name / "game0.rcg")

@@ -99,9 +99,32 @@ def test_referee_goal_out_and_restart():
     assert not ref.kick_allowed("l") or ref.mode != "goal_l"
 
 
-def _kinematic_goal_game():
-    """A Sim2D player dribbles into the right goal (kinematic world): goal_l, then kick_off_r."""
-    with running_server(team_size=1, kick_off_wait=5, goal_wait=3) as st:
+def test_referee_end_on_goal_ends_the_game_at_the_first_goal():
+    """The game of our evaluation suite: the first goal is announced, then time is up and the clock stops."""
+    ref = Referee(RefereeConfig(half_time_cycles=100, halves=1, end_on_goal=True, kick_off_wait=1))
+    ref.end_cycle(True, True, 0)
+    ref.ball_played()
+    for _ in range(7):
+        ref.end_cycle(True, True, 0)
+    ref.goal("r")
+    assert ref.score == {"l": 0, "r": 1} and ref.over
+    assert ref.announcements[-2:] == ["goal_r_1", "time_up"]
+    for _ in range(5):
+        ref.end_cycle(True, True, 0)
+    assert ref.over and ref.time == 7 and ref.score == {"l": 0, "r": 1}
+    ref.goal("l")  # nothing counts after time over
+    assert ref.score == {"l": 0, "r": 1}
+    # without it the game goes on after the goal
+    ref = Referee(RefereeConfig(half_time_cycles=100, halves=1, kick_off_wait=1))
+    ref.end_cycle(True, True, 0)
+    ref.ball_played()
+    ref.goal("r")
+    assert not ref.over and ref.mode == "goal_r"
+
+
+def _kinematic_goal_game(**game):
+    """A Sim2D player dribbles into the right goal (kinematic world): goal_l, then kick_off_r (or time_up)."""
+    with running_server(team_size=1, kick_off_wait=5, goal_wait=3, **game) as st:
         c = Client(st.port)
         c.init("Scorer", 18)
         c.think("(move -3.2 0)")
@@ -109,7 +132,7 @@ def _kinematic_goal_game():
         for _ in range(200):
             msgs = c.think("(kick 100 0)")
             modes += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
-            if "kick_off_r" in modes:
+            if "kick_off_r" in modes or "time_up" in modes:
                 break
         c.close()
         return modes
@@ -119,6 +142,12 @@ def test_goal_is_announced_and_play_restarts():
     modes = _kinematic_goal_game()
     assert modes[:2] == ["kick_off_l", "play_on"]
     assert modes[-2:] == ["goal_l_1", "kick_off_r"]
+
+
+def test_served_game_with_end_on_goal_is_over_after_the_first_goal():
+    modes = _kinematic_goal_game(halves=1, half_time_s=60.0, end_on_goal=True)
+    assert modes[:2] == ["kick_off_l", "play_on"]
+    assert modes[-2:] == ["goal_l_1", "time_up"] and "kick_off_r" not in modes
 
 
 def test_cli_rejects_bad_values_with_the_range(capsys):

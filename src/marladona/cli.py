@@ -1,4 +1,4 @@
-"""``marladona <command>``: train, evaluate, render, value-map, league, demo, serve-sim2d, export.
+"""``marladona <command>``: train, evaluate, render, value-map, league, analyse, demo, serve-sim2d, export.
 
 ``marladona train``, ``evaluate`` and ``demo`` are generated from their config dataclasses (tyro), so every
 option is documented in ``--help``.
@@ -10,7 +10,9 @@ import dataclasses
 import json
 import os
 import sys
-from typing import Literal
+from typing import Annotated, Literal
+
+import tyro
 
 from marladona.config import PlayConfig
 
@@ -22,6 +24,7 @@ commands:
   render       draw one game of a checkpoint: trajectories, frames, GIF/MP4, replay viewer, rcg log
   value-map    heat maps of the critic's value over the ball's and an agent's position
   league       ratings of checkpoints, the bot and a Sim2D team from round-robin games
+  analyse      how recorded games were played: possession, ball losses, shots (from replay files)
   demo         simulate scripted games and draw one (no training)
   serve-sim2d  serve a game to RoboCup Soccer Simulation 2D clients
   export       write a checkpoint's actor as an ONNX file (needs marladona[onnx])
@@ -72,6 +75,9 @@ class EvaluateArgs:
     sim2d_record: bool = False
     """Opponent sim2d: also write each game as an rcssserver log and a replay, OUT/sim2d/SCENARIO/game{i}.rcg and
     .json (needs --out)."""
+    record: bool = False
+    """Also write every game against our adversaries as a replay, OUT/replays/OPPONENT/SCENARIO/game{i}.json
+    (needs --out; marladona analyse reads them, the browser viewer plays them)."""
     out: str = ""
     """Directory for results.json, results.md, figure.png and figure.svg (empty: write nothing)."""
     json: bool = False
@@ -90,6 +96,8 @@ class EvaluateArgs:
                              f"the Sim2D pitch is a field level of its own")
         if self.sim2d_record and not self.out:
             raise ValueError("EvaluateArgs.sim2d_record needs --out (the directory the games are written to)")
+        if self.record and not self.out:
+            raise ValueError("EvaluateArgs.record needs --out (the directory the games are written to)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -163,6 +171,7 @@ def _evaluate(argv: list[str]) -> int:
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
                                 play=args.play, progress=progress,
+                                replay_dir=os.path.join(args.out, "replays") if args.record else None,
                                 goalie_catch=None if args.goalie_catch == "checkpoint" else args.goalie_catch,
                                 sim2d_kick=None if args.sim2d_kick == "checkpoint" else args.sim2d_kick)
     if args.out:
@@ -293,7 +302,66 @@ class LeagueArgs:
             raise ValueError(f"LeagueArgs.games={self.games} is out of range; allowed >= 1")
 
 
-EVALUATION_COMMANDS = {"render": _render, "value-map": _value_map, "league": _league}
+@dataclasses.dataclass(frozen=True)
+class AnalyseArgs:
+    """How recorded games were played (marladona.evaluate.play): the share of play the ball was loose,
+    contested or a team's alone, where it was, each team's spells on the ball and how they ended, and the shots
+    and what became of them. Reads replay files (marladona evaluate --record, --sim2d-record,
+    bench/helios_eval.py --out, marladona render); every PATH is one row of the table."""
+
+    paths: Annotated[tuple[str, ...], tyro.conf.Positional]
+    """Replay files, or directories searched for them (recursively)."""
+    json: bool = False
+    """Print one JSON line {"profiles": [{"path", ...profile}, ...]} instead of the table."""
+
+
+def _replay_files(path: str) -> list[str]:
+    if os.path.isfile(path):
+        return [path]
+    if not os.path.isdir(path):
+        raise ValueError(f"paths: {path!r} is neither a replay file nor a directory")
+    found = []
+    for root, _, names in os.walk(path):
+        found += [os.path.join(root, n) for n in names if n.endswith(".json")]
+    return sorted(found)
+
+
+def _analyse(argv: list[str]) -> int:
+    import tyro
+
+    from marladona.evaluate.play import PROFILE_HEADER, play_profile, profile_rows
+    from marladona.viz.replay import FORMAT, check_replay
+
+    args = tyro.cli(AnalyseArgs, args=argv, prog="marladona analyse")
+    if not args.paths:
+        print("marladona analyse: paths is empty; give one or more replay files or directories", file=sys.stderr)
+        return 2
+    profiles = []
+    for path in args.paths:
+        try:
+            files = _replay_files(path)
+            replays = []
+            for f in files:
+                with open(f) as fh:
+                    data = json.load(fh)
+                if isinstance(data, dict) and data.get("format") == FORMAT:  # other JSON files are skipped
+                    replays.append(check_replay(data))
+            if not replays:
+                raise ValueError(f"paths: no replay file in {path!r}")
+            profiles.append({"path": path, **play_profile(replays)})
+        except (ValueError, OSError, json.JSONDecodeError) as e:
+            print(f"marladona analyse: {e}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps({"profiles": profiles}))
+        return 0
+    print(PROFILE_HEADER)
+    for p in profiles:
+        print("\n".join(profile_rows(p["path"], p)))
+    return 0
+
+
+EVALUATION_COMMANDS = {"render": _render, "value-map": _value_map, "league": _league, "analyse": _analyse}
 """Commands of the evaluation suite besides ``evaluate``."""
 
 

@@ -125,7 +125,7 @@ def play_round(league: dict[str, Any], participants: Sequence[str], *, games: in
 
             if not sim2d_team_cmd.strip():
                 raise ValueError("participants include sim2d but sim2d_team_cmd is empty")
-            res = sim2d_results(blue, sim2d_team_cmd, games, team_size or 3, pair_seed)
+            res, _ = sim2d_results(blue, sim2d_team_cmd, games, team_size or 3, pair_seed)
         else:
             res = env_pair_games(blue, red, games, pair_seed, team_size)
         rate_games(league, blue, red, res)

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from marladona.env.params import TEAM_CHOICES
-from marladona.evaluate.games import Opponent, play_games
+from marladona.evaluate.games import Opponent, play_games, record_games
 from marladona.evaluate.metrics import Estimate, GameResults, outcome_counts, summarize
 from marladona.evaluate.scenarios import PlayConfig, Scenario
 
@@ -43,14 +43,16 @@ def cell(scenario: str, opponent: str, results: GameResults, **extra: Any) -> di
 
 def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int,
                   scenario: Scenario | None = None, capabilities: str = "native",
-                  record_dir: str | None = None) -> GameResults:
-    """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, in ``scenario``, as
-    :class:`GameResults` (``record_dir``: each game's ``.rcg`` and replay there)."""
+                  record_dir: str | None = None) -> tuple[GameResults, dict[str, Any]]:
+    """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, in ``scenario``: their
+    :class:`GameResults` and the game played (``halves``, ``half_time_s``, ``end_on_goal``; the default of
+    :func:`marladona.sim2d.evaluate.run_sim2d_games`, our evaluation game). ``record_dir``: each game's ``.rcg``
+    and replay there."""
     from marladona.sim2d.evaluate import run_sim2d_games
 
     out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed, scenario=scenario,
                           capabilities=capabilities, record_dir=record_dir)
-    return GameResults.from_sim2d(out["per_game"])
+    return GameResults.from_sim2d(out["per_game"]), out["format"]
 
 
 def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Sequence[Opponent], *,
@@ -59,6 +61,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
                    sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
                    goalie_catch: str | None = None, sim2d_kick: str | None = None,
+                   replay_dir: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Play every (scenario, opponent) cell and return the ``results.json`` content (every number).
 
@@ -69,7 +72,9 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
     :data:`marladona.env.params.TEAM_CHOICES`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
     goalies catch in those games, ``sim2d_kick`` (a key of the same table; default the checkpoint's) whose agents
-    kick as Sim2D players there; the Sim2D games keep Sim2D's own rules."""
+    kick as Sim2D players there; the Sim2D games keep Sim2D's own rules. ``replay_dir`` writes every game against
+    our adversaries as a replay (:mod:`marladona.viz.replay`), ``OPPONENT/SCENARIO/game{i}.json``, for
+    ``marladona analyse``; the games are the same as without it."""
     from marladona.sim2d.bridge import Scales
     from marladona.train.checkpoint import load_checkpoint
 
@@ -95,12 +100,18 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                 if not sim2d_team_cmd.strip():
                     raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
                 record = None if sim2d_record_dir is None else os.path.join(sim2d_record_dir, scen.name)
-                res = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed, scen,
-                                    sim2d_capabilities, record)
-                cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities))
+                res, game = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed, scen,
+                                          sim2d_capabilities, record)
+                cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities, game=game))
                 continue
-            res = play_games(params, config, opponent=opp, games=games, seed=seed, field_level=field_level,
-                             team_size=size, scenario=scen, play=play)
+            kw = dict(opponent=opp, games=games, seed=seed, field_level=field_level, team_size=size, scenario=scen,
+                      play=play)
+            if replay_dir is None:
+                res = play_games(params, config, **kw)
+            else:
+                res, rec = record_games(params, config, **kw)
+                write_replays(rec, config.env_params, os.path.join(replay_dir, _folder(opp.name), scen.name),
+                              teams=(Path(str(checkpoint)).name or "blue", opp.name))
             cells.append(cell(scen.name, opp.name, res))
     return {
         "checkpoint": str(checkpoint), "team_size": size, "games": games, "seed": seed,
@@ -175,6 +186,20 @@ def draw_figure(report: dict[str, Any], paths: Sequence[str | os.PathLike]) -> l
                  fontsize=9)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
     return save_figure(fig, paths)
+
+
+def _folder(name: str) -> str:
+    """A directory name for an opponent (a checkpoint path's separators become ``_``)."""
+    return "".join(c if c.isalnum() or c in "+-_." else "_" for c in name).strip("._") or "opponent"
+
+
+def write_replays(rec: Any, env_params: Any, directory: str | os.PathLike, teams: tuple[str, str]) -> list[str]:
+    """Every game of a :class:`~marladona.evaluate.games.Recording` as ``directory/game{i}.json``."""
+    from marladona.viz.replay import replay_from_recording, save_replay
+
+    os.makedirs(directory, exist_ok=True)
+    return [save_replay(os.path.join(directory, f"game{g}.json"), replay_from_recording(rec, env_params, g, teams))
+            for g in range(rec.length.shape[0])]
 
 
 def write_report(report: dict[str, Any], out_dir: str | os.PathLike) -> dict[str, str]:

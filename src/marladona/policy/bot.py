@@ -27,9 +27,11 @@ Roles, decided independently by every agent from what it observes (itself plus i
 plays 3v3, where its line-up is a goalie and its two centre backs: the keeper is as above; the other agents
 stand in one line across the pitch whose depth and lateral shift follow the ball (``line_*``, a least-squares
 fit of the centre backs' positions in helios-base's normal formation), ordered by their y. A field player leaves
-the line for the ball only when it can have it kickable within ``chase_time``, or when it is its team's closest field
-player and no opponent is nearer by more than ``chase_margin`` (HELIOS's intercept rule). So unlike the
-pressing bot, whose closest field player always runs at the ball, it lets an opponent dribble up to its line.
+the line for the ball only when it can have it kickable within ``chase_time``, or when it is its team's first field
+player to the ball and no opponent gets there more than ``chase_margin`` earlier (HELIOS's intercept rule); the
+times are found on the ball's predicted path (``intercept_*``, as HELIOS's intercept table), and the chaser runs
+to where it meets the ball, so it cuts off passes and shots. So unlike the pressing bot, whose closest field
+player always runs at the ball, it lets an opponent dribble up to its line.
 
 The shot target is the point of the opponent goal mouth (``shot_candidates`` points spread over
 ``shot_spread`` of the goal half width) whose segment from the ball passes farthest from the observed
@@ -152,8 +154,18 @@ class BotParams:
     """A field player that can have the ball within its kick radius in this time at its top forward speed
     always chases it (s; HELIOS: 3 cycles of 0.1 s to a kickable ball) ..."""
     chase_margin: float = 0.3
-    """... and the team's closest field player chases it unless the closest opponent is nearer by more than this
-    time at that speed (s; HELIOS: 3 cycles); every other field player holds its line position."""
+    """... and the team's first field player to the ball chases it unless an opponent gets there more than this
+    time earlier (s; HELIOS: 3 cycles); every other field player holds its line position."""
+    intercept_steps: int = struct.field(pytree_node=False, default=20)
+    """Formation style: the times to the ball are found on the ball's predicted path (rolling out with
+    ``ball_damping``) at this many steps of ``intercept_dt`` (static), as HELIOS's intercept table does: a player
+    reaches the ball at the first step where it is within its kick radius plus its top forward speed times the
+    time, and runs to that point."""
+    intercept_dt: float = 0.1
+    """Time step (s) of the predicted ball path (HELIOS: one cycle)."""
+    ball_damping: float = 0.385
+    """Decay rate (1/s) of the ball's speed on the predicted path (EnvParams: the middle of ball_damping_min and
+    ball_damping_max)."""
 
     @classmethod
     def from_env(cls, env_params, **overrides) -> BotParams:
@@ -161,6 +173,7 @@ class BotParams:
         names = ("ref_half_length", "ref_half_width", "max_speed_forward", "max_speed_backward",
                  "max_speed_lateral", "max_yaw_rate", "kick_speed_forward", "kick_speed_lateral", "kick_radius")
         values = {n: getattr(env_params, n) for n in names}
+        values["ball_damping"] = 0.5 * (env_params.ball_damping_min + env_params.ball_damping_max)
         values.update(overrides)
         return cls(**values)
 
@@ -259,11 +272,28 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     closest_field_player = d_ball_self < jnp.min(jnp.where(mate_keeper, big, d_ball_mates), axis=-1)
     keeper_rush = (is_keeper & closest_to_ball & (d_ball_self < p.rush_distance) & (bx < -p.rush_line))
     if p.formation:
-        d_ball_opps = jnp.min(jnp.where(omask, jnp.hypot(ox - bx[..., None], oy - by[..., None]), big), axis=-1)
-        reach = p.max_speed_forward
-        chases = (d_ball_self <= p.kick_radius + p.chase_time * reach) | (
-            closest_field_player & (d_ball_self < d_ball_opps + p.chase_margin * reach))
+        # HELIOS's intercept: who reaches the ball first on its predicted path, and where
+        ts = p.intercept_dt * jnp.arange(p.intercept_steps + 1, dtype=jnp.float32)          # [K], 0 first
+        travel = (1.0 - jnp.exp(-p.ball_damping * ts)) / jnp.maximum(p.ball_damping, _EPS)
+        fbx = jnp.clip(bx[..., None] + bvx[..., None] * travel, -hl[..., None], hl[..., None])   # [B, A, K]
+        fby = jnp.clip(by[..., None] + bvy[..., None] * travel, -hw[..., None], hw[..., None])
+        radius = p.kick_radius + p.max_speed_forward * ts
+
+        def reach_time(px, py, path_x, path_y):
+            ok = jnp.hypot(path_x - px[..., None], path_y - py[..., None]) <= radius
+            return jnp.where(ok.any(-1), ts[jnp.argmax(ok, axis=-1)], big), jnp.argmax(ok, axis=-1)
+
+        t_self, k_self = reach_time(x, y, fbx, fby)
+        t_mates, _ = reach_time(mx, my, fbx[..., None, :], fby[..., None, :])
+        t_opps, _ = reach_time(ox, oy, fbx[..., None, :], fby[..., None, :])
+        t_opp = jnp.min(jnp.where(omask, t_opps, big), axis=-1)
+        first_field_player = t_self < jnp.min(jnp.where(mmask & ~mate_keeper, t_mates, big), axis=-1)
+        chases = (t_self <= p.chase_time) | (first_field_player & (t_self < t_opp + p.chase_margin))
         is_attacker = (~is_keeper & chases) | keeper_rush
+        # the attacker runs to where it meets the ball (the ball's end point when it cannot)
+        k_meet = jnp.where(t_self < big, k_self, p.intercept_steps)
+        meet_x = jnp.take_along_axis(fbx, k_meet[..., None], axis=-1)[..., 0]
+        meet_y = jnp.take_along_axis(fby, k_meet[..., None], axis=-1)[..., 0]
     else:
         is_attacker = (~is_keeper & closest_field_player) | keeper_rush
 
@@ -285,7 +315,10 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     # actual one; positive: the agent should circle clockwise, i.e. move to its left while facing the ball.
     mis = _wrap(jnp.arctan2(y - by, x - bx) - jnp.arctan2(by - ty, bx - tx))
     rbx, rby = _to_body(bx - x, by - y, s, c)                                     # ball in the body frame
-    lx, ly = _to_body(bx + p.lead_time * bvx - x, by + p.lead_time * bvy - y, s, c)
+    if p.formation:
+        lx, ly = _to_body(meet_x - x, meet_y - y, s, c)
+    else:
+        lx, ly = _to_body(bx + p.lead_time * bvx - x, by + p.lead_time * bvy - y, s, c)
     near = d_ball_self < p.circle_distance
     aligned = jnp.abs(mis) < p.alignment_angle
     att_vx = jnp.where(near, jnp.where(aligned, p.max_speed_forward, p.pos_gain * (rbx - p.hold_distance)),

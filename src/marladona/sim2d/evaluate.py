@@ -4,7 +4,8 @@ sim2d``).
 ::
 
     run_sim2d_games(team_cmd: str, games: int = 1, *, blue: str = "bot", team_size: int = 3,
-                    half_time_s: float = 15.0, synch: bool = True, fullstate: bool = False,
+                    half_time_s: float | None = None, halves: int = 1, end_on_goal: bool = True,
+                    synch: bool = True, fullstate: bool = False,
                     host: str = "127.0.0.1", seed: int = 0, game_timeout_s: float = 600.0,
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
                     connect_wait: int = 300, capabilities: str = "native",
@@ -18,6 +19,11 @@ team plays side l (our red); ``blue`` (``bot`` or a checkpoint path) plays side 
 team's process group is terminated. The result counts wins / draws / losses from blue's point of view and
 averages the game metrics. ``capabilities="matched"`` gives the Sim2D team our agents' top speed, acceleration
 and kick speed (see ``serve-sim2d --capabilities``).
+
+The game is by default our evaluation game, the paper's: one half as long as our games
+(``EnvParams.episode_length_s``, 30 s), ended by the first goal (``end_on_goal``). ``halves=2, half_time_s=15,
+end_on_goal=False`` plays a Sim2D-style game instead: two halves, each opened by a kick-off, play going on after a
+goal.
 
 ``scenario`` (a :class:`marladona.evaluate.scenarios.Scenario` or its name) starts every kick-off of the game
 (each half's and after each goal) as a drop ball instead: the ball at a point drawn from the scenario's box with
@@ -101,7 +107,9 @@ def run_sim2d_games(
     *,
     blue: str = "bot",
     team_size: int = 3,
-    half_time_s: float = 15.0,
+    half_time_s: float | None = None,
+    halves: int = 1,
+    end_on_goal: bool = True,
     synch: bool = True,
     fullstate: bool = False,
     host: str = "127.0.0.1",
@@ -121,11 +129,18 @@ def run_sim2d_games(
 
     Returns ``{"games", "win", "draw", "loss", "win_rate", "goals_for", "goals_against", "ownership",
     "passes", "ownership_losses", "duration_s", "cycles_per_s", "client_warnings", "client_lost_kicks",
-    "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view, counted by
-    :class:`marladona.evaluate.metrics.GameResults` (``GameResults.from_sim2d(result["per_game"])``).
+    "format", "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view, counted
+    by :class:`marladona.evaluate.metrics.GameResults` (``GameResults.from_sim2d(result["per_game"])``);
+    ``format`` is the game played: ``{"halves", "half_time_s", "end_on_goal"}``.
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
+    if half_time_s is None:
+        from marladona.env.params import EnvParams
+
+        half_time_s = EnvParams().episode_length_s
+    if not 1 <= halves <= 10:
+        raise ValueError(f"halves={halves} is out of range; allowed 1..10")
     if record_start < 0:
         raise ValueError(f"record_start={record_start} is out of range; allowed >= 0")
     if capabilities not in CAPABILITIES:
@@ -145,6 +160,8 @@ def run_sim2d_games(
         gc = GameConfig(
             team_size=team_size,
             half_time_s=half_time_s,
+            halves=halves,
+            end_on_goal=end_on_goal,
             synch=synch,
             fullstate=fullstate,
             blue=blue,
@@ -185,6 +202,7 @@ def run_sim2d_games(
         "client_warnings": [w for g in per_game for w in g["client_warnings"]][:200],
         "client_lost_kicks": sum(g["client_lost_kicks"] for g in per_game),
         "capabilities": capabilities,
+        "format": per_game[0]["format"],
         "scenario": None if scenario is None else scenario.name,
         "per_game": per_game,
     }

@@ -132,6 +132,8 @@ class GameConfig:
     team_size: int = 3
     half_time_s: float = 15.0
     halves: int = 2
+    end_on_goal: bool = False
+    """The first goal ends the game (:class:`marladona.sim2d.referee.RefereeConfig` ``end_on_goal``)."""
     synch: bool = True
     fullstate: bool = False
     blue: str = "bot"
@@ -193,6 +195,7 @@ class Game:
             RefereeConfig(
                 half_time_cycles=cycles,
                 halves=config.halves,
+                end_on_goal=config.end_on_goal,
                 goal_wait=config.goal_wait,
                 drop_ball_cycles=config.drop_ball_cycles,
                 kick_off_wait=config.kick_off_wait,
@@ -1044,6 +1047,10 @@ class Game:
             "ball_out": self.stats["ball_out"],
             "duration_cycles": ref.time,
             "duration_s": ref.time * self.world.scales.cycle_s,
+            # the game played: halves of this many seconds, ended by the first goal or not
+            "format": {"halves": ref.config.halves,
+                       "half_time_s": round(ref.config.half_time_cycles * self.world.scales.cycle_s, 6),
+                       "end_on_goal": ref.config.end_on_goal},
             "play_cycles": self.stats["play_cycles"],
             "ball_thirds": [c / tot for c in self.stats["ball_thirds"]],
             # per team (blue, red): mean distance (m) of a player to its nearest teammate over the play cycles

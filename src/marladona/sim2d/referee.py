@@ -4,7 +4,7 @@ Modes modelled (the names librcsc understands): ``before_kick_off``, ``kick_off_
 ``goal_l/r`` (announced as ``goal_l_N``), ``kick_in_l/r``, ``corner_kick_l/r``, ``goal_kick_l/r``,
 ``free_kick_l/r`` (after a goalie catch, announced first as ``goalie_catch_ball_l/r``), ``drop_ball``
 (announced, then play_on), ``half_time`` (announced, then before_kick_off) and ``time_over`` (announced as
-``time_up``).
+``time_up``; with ``RefereeConfig.end_on_goal`` also right after the first goal).
 
 The game clock (``time``, in cycles) stands still in before_kick_off, after a goal and in time_over, as in
 rcssserver; ``stopped`` counts the cycles spent in such a stop. The first half kicks off left, the
@@ -38,6 +38,9 @@ class RefereeConfig:
     """Cycles in before_kick_off, once every expected player is connected, before the automatic kick-off."""
     connect_wait: int = 300
     """Cycles in before_kick_off after the first connection before kicking off without a full team."""
+    end_on_goal: bool = False
+    """The first goal ends the game (``goal_l/r`` announced, then ``time_over``): the game of our evaluation
+    suite and of the paper, which ends at a goal or at the time limit."""
     drop_ball_start: bool = False
     """Every kick-off is a drop ball instead (announced ``drop_ball``, then ``play_on``): the scenario starts of
     :class:`marladona.sim2d.game.GameConfig` (``ball_box``)."""
@@ -107,6 +110,8 @@ class Referee:
             return
         self.score[side] += 1
         self._set(f"goal_{side}", f"goal_{side}_{self.score[side]}")
+        if self.config.end_on_goal:
+            self._set("time_over", "time_up")
 
     def ball_out(self, kind: str, side: str) -> None:
         """The ball left the field: ``kind`` in kick_in / corner_kick / goal_kick, awarded to ``side``."""

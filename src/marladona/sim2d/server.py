@@ -665,10 +665,13 @@ class ServeArgs:
     blue_name: str = "MARLadona"
     """Team name of blue in Sim2D (1-15 characters of [-+_a-zA-Z0-9])."""
     half_time: float = 15.0
-    """Length of a half in seconds of game time (10 cycles per second; 15 s halves make a game of 2 halves
-    last 30 s like our evaluation games)."""
+    """Length of a half in seconds of game time (10 cycles per second; the default, 2 halves of 15 s, is a
+    Sim2D-style game as long as our evaluation games)."""
     halves: int = 2
     """Number of halves."""
+    end_on_goal: bool = False
+    """The first goal ends the game, as in our evaluation games and the paper's (with --halves 1 --half-time 30:
+    the paper's game, ended by a goal or after 30 s)."""
     fullstate: bool = False
     """Send fullstate (exact global state) to every player with each sense_body."""
     no_noise: bool = False
@@ -738,6 +741,7 @@ class ServeArgs:
             team_size=self.team_size,
             half_time_s=self.half_time,
             halves=self.halves,
+            end_on_goal=self.end_on_goal,
             synch=self.synch,
             fullstate=self.fullstate,
             blue=self.blue,
