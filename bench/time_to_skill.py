@@ -110,6 +110,19 @@ def export_best(run_dir: Path, export: Path) -> dict:
     return summary
 
 
+def _kl_target(text: str) -> float | None:
+    """``--sparse-desired-kl``'s value: a positive number, or 'none'."""
+    if text.lower() == "none":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a KL target > 0 or 'none'")
+    return value
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", default="runs/time_to_skill")
@@ -154,6 +167,10 @@ def main() -> None:
     ap.add_argument("--keep-dense", action="store_true",
                     help="keep the dense rewards when the self-play trigger first fires "
                          "(SelfPlayConfig.remove_dense false)")
+    ap.add_argument("--sparse-desired-kl", type=_kl_target, default=TrainConfig().selfplay.sparse_desired_kl,
+                    metavar="KL|none",
+                    help="KL target of the adaptive learning rate once the dense rewards are removed "
+                         "(SelfPlayConfig.sparse_desired_kl; none: keep --desired-kl)")
     ap.add_argument("--sparse", action="store_true",
                     help="no dense rewards from the first iteration (EnvParams.dense_scale and "
                          "StageConfig.dense_scale 0 in every stage)")
@@ -202,7 +219,8 @@ def main() -> None:
     if args.sparse:
         stage_config = dataclasses.replace(stage_config, dense_scale=(0.0,) * len(stage_config.dense_scale))
     selfplay = dataclasses.replace(TrainConfig().selfplay, remove_dense=not args.keep_dense,
-                                   initial_policies=tuple(args.initial_policies))
+                                   initial_policies=tuple(args.initial_policies),
+                                   sparse_desired_kl=args.sparse_desired_kl)
     if args.selfplay_share is not None:
         selfplay = dataclasses.replace(selfplay, share=selfplay.share[:-1] + (args.selfplay_share,))
     if args.static_share is not None:

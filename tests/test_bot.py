@@ -290,3 +290,31 @@ def test_formation_field_player_cuts_off_a_rolling_ball():
     assert reached < bot.kick_radius and ball_x < 0.5       # met the ball and sent it back (measured: 0.18 m, -0.04)
     _, passed_x = closest_approach(bot.replace(intercept_steps=1, intercept_dt=0.0))
     assert passed_x > 1.2                                     # the ball rolled on past it (measured: 1.43)
+
+
+def test_formation_field_player_holds_the_ball_until_an_opponent_commits():
+    """A red field player on the ball with blue's nearest player 0.6 m away stands and keeps the ball at
+    BotParams.hold_radius (HELIOS's hold); without the hold (hold_far 0) it kicks the ball on at once, and with
+    blue's player within hold_near it kicks too. Red kicks as a Sim2D player."""
+    env, params = _env(3)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0, sim2d_kick=(False, True))
+
+    def play(blue_field, bot, seconds=3.0):
+        blue = np.array([[-2.5, 0.0, 0.0], blue_field, (-2.0, -1.5, 0.0)], np.float32)
+        red = np.array([[2.5, 0.0, np.pi], [0.5, 0.0, np.pi], [0.4, -1.3, np.pi]], np.float32)
+        state = env.make_state(np.concatenate([blue, red])[None], np.array([[0.35, 0.0]], np.float32),
+                               np.array([[3, 3]]), field_level=3, params=params)
+        end = _rollout(env, params, state, seconds, lambda o: bot_policy(None, o, params, bot).at[:, :3].set(0.0))
+        gap = float(np.hypot(*(np.asarray(end.ball_pos[0]) - np.asarray(end.pose[0, 4, :2]))))
+        moved = float(np.hypot(*(np.asarray(end.pose[0, 4, :2]) - red[1, :2])))
+        return gap, float(np.hypot(*np.asarray(end.ball_vel[0]))), moved
+
+    bot = BotParams.from_env(params, formation=True)
+    gap, speed, moved = play((0.5, 0.6, 0.0), bot)
+    assert gap == pytest.approx(bot.hold_radius, abs=0.01) and speed < 0.02 and moved < 0.05   # held
+    gap, _, _ = play((0.5, 0.6, 0.0), bot.replace(hold_far=0.0))
+    assert gap > 0.5                                           # kicked on at once (measured: 1.3 m)
+    gap, _, _ = play((0.35, 0.25, 0.0), bot, seconds=1.0)
+    assert gap > 0.4                                           # pressed within hold_near: kicked
+    with pytest.raises(ValueError, match=r"BotParams.hold_radius=0.25 must lie in \(0, kick_radius=0.2\)"):
+        BotParams.from_env(params, formation=True, hold_radius=0.25)

@@ -142,6 +142,15 @@ def test_format4_configs_trained_without_the_saturation_penalty():
     assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1").config.ppo.saturation_coef == 0.0
 
 
+def test_format7_configs_kept_their_kl_target_without_dense_rewards():
+    fresh = config_to_dict(TrainConfig())
+    assert TrainConfig().selfplay.sparse_desired_kl == 0.003
+    old = {**fresh, "selfplay": {k: v for k, v in fresh["selfplay"].items() if k != "sparse_desired_kl"}}
+    assert migrations.config_from_saved(old, 7).selfplay.sparse_desired_kl is None
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).selfplay == TrainConfig().selfplay
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.selfplay.sparse_desired_kl is None
+
+
 def test_format5_configs_counted_the_standing_teams_in_the_selfplay_trigger():
     fresh = config_to_dict(TrainConfig())
     assert TrainConfig().selfplay.count_static is False

@@ -149,6 +149,10 @@ def test_adaptive_learning_rate_rule():
     assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.001), c)) == pytest.approx(1.5e-3)
     assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.01), c)) == pytest.approx(1e-3)
     assert float(ppo.adapt_learning_rate(lr, jnp.asarray(0.0), c)) == pytest.approx(1e-3)  # KL 0: unchanged
+    # A given target (the task's, traced) replaces the config's: KL 0.01 is above twice 0.003.
+    lowered = jax.jit(lambda kl: ppo.adapt_learning_rate(lr, jnp.asarray(0.01), c, kl))
+    assert float(lowered(jnp.asarray(0.003))) == pytest.approx(1e-3 / 1.5)
+    assert float(lowered(jnp.asarray(0.01))) == pytest.approx(1e-3)
     assert float(ppo.adapt_learning_rate(jnp.asarray(1e-5), jnp.asarray(1.0), c)) == pytest.approx(1e-5)
     assert float(ppo.adapt_learning_rate(jnp.asarray(1e-2), jnp.asarray(1e-4), c)) == pytest.approx(1e-2)
     fixed = PPOConfig(lr_schedule="fixed")
@@ -334,6 +338,9 @@ class CountingTask:
 
     def minibatch_choice(self, state):
         return state % 2
+
+    def desired_kl(self, state, kl):
+        return kl
 
     def shard_spec(self, split, whole):
         return whole

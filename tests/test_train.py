@@ -67,6 +67,11 @@ def test_resume_continues_exactly(runs):
     assert [m["selfplay/added"] for m in b] == [0, 1, 0, 1]
     assert [m["selfplay/buffer_size"] for m in b] == [0, 1, 1, 2]
     assert [m["selfplay/dense_removed"] for m in b] == [0, 1, 1, 1]
+    # Without the dense rewards the learning rate adapts to SelfPlayConfig.sparse_desired_kl, from the
+    # iteration after their removal on.
+    kl, sparse = TINY.ppo.desired_kl, TINY.selfplay.sparse_desired_kl
+    assert sparse != kl
+    assert [m["train/desired_kl"] for m in b] == pytest.approx([kl, kl, sparse, sparse])
     for ma, mb in zip(a, b, strict=True):
         for key in ("loss/total", "loss/kl", "train/learning_rate", "game/games", "reward/total",
                     "selfplay/win_rate"):

@@ -31,7 +31,9 @@ the line for the ball only when it can have it kickable within ``chase_time``, o
 player to the ball and no opponent gets there more than ``chase_margin`` earlier (HELIOS's intercept rule); the
 times are found on the ball's predicted path (``intercept_*``, as HELIOS's intercept table), and the chaser runs
 to where it meets the ball, so it cuts off passes and shots. So unlike the pressing bot, whose closest field
-player always runs at the ball, it lets an opponent dribble up to its line.
+player always runs at the ball, it lets an opponent dribble up to its line. A field player on the ball holds it
+(``hold_*``): it stands and keeps the ball close while an opponent approaches, and kicks it on once one commits
+or none is near, as HELIOS's players do.
 
 The shot target is the point of the opponent goal mouth (``shot_candidates`` points spread over
 ``shot_spread`` of the goal half width) whose segment from the ball passes farthest from the observed
@@ -166,6 +168,23 @@ class BotParams:
     ball_damping: float = 0.385
     """Decay rate (1/s) of the ball's speed on the predicted path (EnvParams: the middle of ball_damping_min and
     ball_damping_max)."""
+    hold_near: float = 0.3
+    """Formation style: a field player with the ball in its kick radius holds it (stands and keeps the ball at
+    ``hold_radius``) while its nearest observed opponent is between ``hold_near`` and ``hold_far`` (m) away;
+    nearer or farther it kicks the ball on as the pressing bot does. So it waits for an approaching opponent and
+    kicks once one commits. HELIOS in the matched games: it stands with the ball (0.09 m/s) for 0.9 s a spell
+    on average, and the chance that it kicks in a given cycle is 20 % with our player within 0.3 m, 5-7 % at
+    0.4-1 m and 16 % beyond 1 m."""
+    hold_far: float = 2.0
+    """See ``hold_near`` (m); ``hold_far <= hold_near``: it never holds. Of 1 and 2 m, 2 m gives the play
+    profile nearer HELIOS's against the shipped team (red alone on the ball 10 % of the play, spells of 0.62 s;
+    HELIOS 18 %, 0.81 s; without the hold 7 %, 0.34 s)."""
+    hold_radius: float = 0.18
+    """Where a holding player keeps the ball: this far from its centre (m; below ``kick_radius``), on the
+    ball's bearing (HELIOS: a median 0.18 m)."""
+    hold_gain: float = 5.0
+    """A holding player's kick commands a ball velocity of this many m/s per metre between the ball and its hold
+    point (1/s), within the kick speed limits."""
 
     @classmethod
     def from_env(cls, env_params, **overrides) -> BotParams:
@@ -175,7 +194,15 @@ class BotParams:
         values = {n: getattr(env_params, n) for n in names}
         values["ball_damping"] = 0.5 * (env_params.ball_damping_min + env_params.ball_damping_max)
         values.update(overrides)
-        return cls(**values)
+        bot = cls(**values)
+        try:  # checked where the values are concrete (inside jit the environment's may be traced)
+            bad = not 0.0 < float(bot.hold_radius) < float(bot.kick_radius)
+        except TypeError:
+            bad = False
+        if bad:
+            raise ValueError(f"BotParams.hold_radius={bot.hold_radius} must lie in (0, kick_radius="
+                             f"{bot.kick_radius}): the held ball stays kickable")
+        return bot
 
 
 # --- geometry helpers (pure, elementwise) ---------------------------------------------------------------
@@ -216,6 +243,13 @@ def _kick_action(dx: jax.Array, dy: jax.Array, p: BotParams) -> tuple[jax.Array,
     v = dy / p.kick_speed_lateral
     n = jnp.maximum(jnp.hypot(u, v), _EPS)
     return disc_to_square(u / n, v / n)
+
+
+def _ball_velocity_action(vx: jax.Array, vy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
+    """Body-frame ball velocity (m/s) -> kick action; scaled down (direction kept) to the kick speed limits."""
+    u, v = vx / p.kick_speed_forward, vy / p.kick_speed_lateral
+    scale = 1.0 / jnp.maximum(jnp.hypot(u, v), 1.0)
+    return disc_to_square(u * scale, v * scale)
 
 
 def _segment_distance(px, py, ax, ay, bx, by):
@@ -364,6 +398,16 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     ax, ay = _move_action(vx, vy, p)
     aw = jnp.clip(p.yaw_gain * jnp.arctan2(rby, rbx) / p.max_yaw_rate, -1.0, 1.0)
     akx, aky = _kick_action(kdx, kdy, p)
+    if p.formation:
+        # HELIOS's hold: a field player on the ball stands and keeps it at hold_radius until an opponent commits
+        d_opp = jnp.min(jnp.where(omask, jnp.hypot(ox - x[..., None], oy - y[..., None]), big), axis=-1)
+        holds = (is_attacker & ~is_keeper & (d_ball_self < p.kick_radius)
+                 & (d_opp > p.hold_near) & (d_opp < p.hold_far))
+        bearing = p.hold_radius / jnp.maximum(d_ball_self, _EPS)
+        hold_x, hold_y = _to_body(x + (bx - x) * bearing - bx, y + (by - y) * bearing - by, s, c)
+        hkx, hky = _ball_velocity_action(p.hold_gain * hold_x, p.hold_gain * hold_y, p)
+        ax, ay = jnp.where(holds, 0.0, ax), jnp.where(holds, 0.0, ay)
+        akx, aky = jnp.where(holds, hkx, akx), jnp.where(holds, hky, aky)
     components = {"velocity": (ax, ay), "yaw_rate": (aw,), "kick": (akx, aky)}
     act = jnp.stack([c for entry in ACTION_LAYOUT for c in components[entry.name]], axis=-1)
     return jnp.where(active[..., None], jnp.nan_to_num(act), 0.0)

@@ -197,6 +197,10 @@ class SelfPlayConfig:
     remove_dense: bool = True
     """The first time the trigger fires, the dense reward terms are removed for the rest of the run (the paper;
     EnvParams.dense_scale becomes 0 in every stage)."""
+    sparse_desired_kl: float | None = 0.003
+    """PPOConfig.desired_kl once the dense rewards are removed (None: unchanged). With the game's outcome as the
+    only reward, most samples' advantages are noise; a step of the same KL as before is then mostly a random
+    one, and the policy drifts from what it had learned. The lower target takes smaller steps."""
     initial_policies: tuple[str, ...] = ()
     """Checkpoints (directories, or run directories for their newest checkpoint) whose actors fill the first
     entries of a fresh run's buffer, in this order; at most ``buffer_size``. They count as added policies, so the
@@ -212,6 +216,8 @@ class SelfPlayConfig:
         for k, share in enumerate(self.share):
             check_range(f"SelfPlayConfig.share[{k}]", share, 0.0, 1.0)
         check_int("SelfPlayConfig.start_stage", self.start_stage, 0, 10_000)
+        if self.sparse_desired_kl is not None:
+            check_range("SelfPlayConfig.sparse_desired_kl", self.sparse_desired_kl, 0.0, None, lo_open=True)
         if len(self.initial_policies) > self.buffer_size:
             raise ValueError(f"SelfPlayConfig.initial_policies has {len(self.initial_policies)} entries but "
                              f"buffer_size={self.buffer_size}; give at most buffer_size checkpoints")

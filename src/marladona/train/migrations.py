@@ -26,6 +26,8 @@ Versions:
    (``selfplay.count_static``, off by default). Every earlier run counted them.
 7. The games' counters hold the goalies' catches (``stats.catches`` in the environment state;
    ``EnvParams.goalie_catch``, off by default, as every earlier run played). Earlier states start it at 0.
+8. The self-play config says what KL target the adaptive learning rate has once the dense rewards are removed
+   (``selfplay.sparse_desired_kl``). Every earlier run kept ``ppo.desired_kl`` (None).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 7
+FORMAT_VERSION = 8
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -96,6 +98,14 @@ def config_v6_to_v7(config: dict[str, Any]) -> dict[str, Any]:
     return config
 
 
+def config_v7_to_v8(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 7 to 8: runs of versions 1 to 7 kept their KL target after the dense rewards were removed."""
+    selfplay = config.get("selfplay")
+    if not isinstance(selfplay, dict):
+        return config
+    return {**config, "selfplay": {"sparse_desired_kl": None, **selfplay}}
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -140,16 +150,24 @@ def state_v6_to_v7(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return _fill_missing(state, template)
 
 
+def state_v7_to_v8(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 7 to 8: the training state is unchanged (only the config gained
+    ``selfplay.sparse_desired_kl``)."""
+    return state
+
+
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
                                                                           3: config_v3_to_v4, 4: config_v4_to_v5,
-                                                                          5: config_v5_to_v6, 6: config_v6_to_v7}
+                                                                          5: config_v5_to_v6, 6: config_v6_to_v7,
+                                                                          7: config_v7_to_v8}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
                                                                                          2: state_v2_to_v3,
                                                                                          3: state_v3_to_v4,
                                                                                          4: state_v4_to_v5,
                                                                                          5: state_v5_to_v6,
-                                                                                         6: state_v6_to_v7}
+                                                                                         6: state_v6_to_v7,
+                                                                                         7: state_v7_to_v8}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 

@@ -265,14 +265,17 @@ def ppo_loss(params: Params, batch: Batch, *, network: ActorCritic, config: PPOC
     return loss, aux
 
 
-def adapt_learning_rate(learning_rate: jax.Array, kl: jax.Array, config: PPOConfig) -> jax.Array:
-    """rsl_rl's adaptive rule: ``/1.5`` if ``kl > 2 desired_kl``, ``*1.5`` if ``0 < kl < desired_kl / 2``."""
+def adapt_learning_rate(learning_rate: jax.Array, kl: jax.Array, config: PPOConfig,
+                        desired_kl: jax.Array | float | None = None) -> jax.Array:
+    """rsl_rl's adaptive rule: ``/1.5`` if ``kl > 2 desired_kl``, ``*1.5`` if ``0 < kl < desired_kl / 2``
+    (``desired_kl``: ``config.desired_kl`` unless given, e.g. traced from the task's state)."""
     if config.lr_schedule != "adaptive":
         return learning_rate
+    desired_kl = config.desired_kl if desired_kl is None else desired_kl
     lower = jnp.maximum(config.lr_min, learning_rate / 1.5)
     higher = jnp.minimum(config.lr_max, learning_rate * 1.5)
-    return jnp.where(kl > 2.0 * config.desired_kl, lower,
-                     jnp.where((kl < 0.5 * config.desired_kl) & (kl > 0.0), higher, learning_rate))
+    return jnp.where(kl > 2.0 * desired_kl, lower,
+                     jnp.where((kl < 0.5 * desired_kl) & (kl > 0.0), higher, learning_rate))
 
 
 def mirror_batch(batch: Batch) -> Batch:
@@ -287,9 +290,11 @@ def mirror_batch(batch: Batch) -> Batch:
 
 def update_minibatch(params: Params, opt_state: Any, learning_rate: jax.Array, batch: Batch, *,
                      network: ActorCritic, optimizer: optax.GradientTransformation, config: PPOConfig,
-                     chunk_rows: int | None = None, axis_name: str | None = None
+                     chunk_rows: int | None = None, axis_name: str | None = None,
+                     desired_kl: jax.Array | float | None = None
                      ) -> tuple[Params, Any, jax.Array, dict[str, jax.Array]]:
-    """One gradient step: loss and gradient, learning rate adapted from this minibatch's KL, Adam step.
+    """One gradient step: loss and gradient, learning rate adapted from this minibatch's KL (to ``desired_kl``,
+    :func:`adapt_learning_rate`), Adam step.
 
     The minibatch (after mirroring, when on) is processed in chunks of ``chunk_rows`` rows (which must divide
     it) whose gradients are summed: the same gradient as one pass, with a working set that stays in the CPU
@@ -318,7 +323,7 @@ def update_minibatch(params: Params, opt_state: Any, learning_rate: jax.Array, b
     first = grad_fn(params, jax.tree.map(lambda x: x[0], chunks))
     (loss, aux), grads = jax.lax.scan(accumulate, first, jax.tree.map(lambda x: x[1:], chunks))[0]
     (loss, aux), grads = psum(((loss, aux), grads), axis_name)
-    learning_rate = adapt_learning_rate(learning_rate, aux["kl"], config)
+    learning_rate = adapt_learning_rate(learning_rate, aux["kl"], config, desired_kl)
     updates, opt_state = optimizer.update(grads, opt_state, params)
     params = optax.apply_updates(params, jax.tree.map(lambda u: -learning_rate * u, updates))
     aux = dict(aux, total=loss, grad_norm=optax.tree.norm(grads), samples=psum(jnp.sum(kl_weight), axis_name))
@@ -335,9 +340,11 @@ def minibatch_layout(rows: int, chunk_target: int) -> tuple[int, int]:
 
 def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learning_rate: jax.Array,
                  batch: Batch, *, network: ActorCritic, optimizer: optax.GradientTransformation,
-                 config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None
+                 config: PPOConfig, minibatch_size: int | None = None, axis_name: str | None = None,
+                 desired_kl: jax.Array | float | None = None
                  ) -> tuple[Params, Any, jax.Array, dict[str, jax.Array]]:
-    """One pass over the active samples of ``batch`` ``[S, ...]`` in freshly shuffled minibatches.
+    """One pass over the active samples of ``batch`` ``[S, ...]`` in freshly shuffled minibatches
+    (``desired_kl``: :func:`update_minibatch`'s).
 
     Inactive slots are skipped, not just masked: the active samples are put first in a random order and split
     into ``n = max(num_minibatches, ceil(n_active / minibatch_size))`` equal minibatches, each computed on
@@ -379,7 +386,7 @@ def update_epoch(key_shuffle: jax.Array, params: Params, opt_state: Any, learnin
         minibatch = minibatch.replace(mask=minibatch.mask * mine)
         params, opt_state, learning_rate, aux = update_minibatch(
             params, opt_state, learning_rate, minibatch, network=network, optimizer=optimizer, config=config,
-            chunk_rows=chunk_rows, axis_name=axis_name)
+            chunk_rows=chunk_rows, axis_name=axis_name, desired_kl=desired_kl)
         sums = jax.tree.map(jnp.add, sums, aux)
         return i + 1, params, opt_state, learning_rate, sums
 
@@ -446,7 +453,8 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
     device index), and the update sums gradients over the devices, so the parameters stay identical on all;
     the task sees the rollout sums of all devices, so its state stays identical too.
 
-    The games play ``task.env_params(state.task, env_params)``. ``minibatch_sizes``: the static rows per
+    The games play ``task.env_params(state.task, env_params)``; the learning rate adapts to the KL target
+    ``task.desired_kl(state.task, config.desired_kl)``. ``minibatch_sizes``: the static rows per
     minibatch step (:func:`update_epoch`) for each value of ``task.minibatch_choice`` (e.g. one per curriculum
     stage, sized from its team sizes, so that every stage takes ``num_minibatches`` steps per epoch); one
     compiled branch per distinct size, the iteration runs the chosen one."""
@@ -460,13 +468,14 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
         key_rollout, state.params, state.task, state.env_state, state.obs, env_params, env=env, network=network,
         task=task, num_steps=config.num_steps)
     batch = make_batch(transitions, config, axis_name)
+    desired_kl = jnp.asarray(task.desired_kl(state.task, config.desired_kl), jnp.float32)
 
     def epochs(minibatch_size, params, opt_state, learning_rate):
         def epoch(carry, key_shuffle):
             params, opt_state, learning_rate = carry
             params, opt_state, learning_rate, aux = update_epoch(
                 key_shuffle, params, opt_state, learning_rate, batch, network=network, optimizer=optimizer,
-                config=config, minibatch_size=minibatch_size, axis_name=axis_name)
+                config=config, minibatch_size=minibatch_size, axis_name=axis_name, desired_kl=desired_kl)
             return (params, opt_state, learning_rate), aux
 
         return jax.lax.scan(epoch, (params, opt_state, learning_rate),
@@ -486,6 +495,7 @@ def train_epoch(state: TrainState, env_params: Any, *, env: Any, network: ActorC
     metrics["train/update_samples"] = jnp.mean(aux.pop("samples"))
     metrics.update({f"loss/{k}": jnp.mean(v) for k, v in aux.items()})
     metrics["train/learning_rate"] = learning_rate
+    metrics["train/desired_kl"] = desired_kl
     metrics["train/value_mean"] = masked_mean(transitions.value, transitions.mask.astype(jnp.float32), axis_name)
     task_state, task_metrics = task.update(task_state, metrics, params, env_state, env_params)
     if axis_name is not None:

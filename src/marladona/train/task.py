@@ -52,6 +52,9 @@ class Task(Protocol):
     def minibatch_choice(self, state: Any) -> jax.Array:
         """Index into the minibatch sizes PPO was given (e.g. the current stage), int32 scalar."""
 
+    def desired_kl(self, state: Any, kl: float) -> jax.Array | float:
+        """This iteration's KL target of the adaptive learning rate (``kl``: PPOConfig.desired_kl)."""
+
     def shard_spec(self, split: Any, whole: Any) -> Any:
         """How ``state`` is laid out over the devices of a data-parallel run: a pytree of the state's structure
         (or one spec for all of it) holding ``split`` for per-game arrays, cut along the games with them, and
@@ -119,6 +122,13 @@ class SoccerTask:
         if self.tracking and self.selfplay.remove_dense:
             params = params.replace(dense_scale=jnp.where(state.selfplay.dense_off, 0.0, params.dense_scale))
         return params
+
+    def desired_kl(self, state: SoccerTaskState, kl: float) -> jax.Array | float:
+        """``kl``, or ``selfplay.sparse_desired_kl`` once the dense rewards are removed."""
+        sparse = self.selfplay.sparse_desired_kl
+        if not (self.tracking and self.selfplay.remove_dense) or sparse is None:
+            return kl
+        return jnp.where(state.selfplay.dense_off, sparse, kl)
 
     def static_share_of(self, state: SoccerTaskState) -> float | jax.Array:
         """The current stage's share of standing red teams."""
