@@ -233,6 +233,12 @@ def test_update_epoch_uses_every_active_sample_once(minibatch_size):
     changed = [not np.allclose(a, b) for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(new_params),
                                                      strict=True)]
     assert any(changed)
+    # A given KL target reaches every minibatch step's rate rule: far above the KL the rate only grows, far
+    # below it the rate only shrinks (to lr_min at most).
+    rates = [float(ppo.update_epoch(jax.random.PRNGKey(7), params, opt.init(params), jnp.asarray(1e-3), batch,
+                                    network=net, optimizer=opt, config=config, minibatch_size=minibatch_size,
+                                    desired_kl=jnp.asarray(kl))[2]) for kl in (1e3, 1e-12)]
+    assert rates[0] > 1e-3 > rates[1], rates
 
 
 def test_inactive_samples_do_not_change_the_update():

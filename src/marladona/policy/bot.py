@@ -172,13 +172,9 @@ class BotParams:
     """Formation style: a field player with the ball in its kick radius holds it (stands and keeps the ball at
     ``hold_radius``) while its nearest observed opponent is between ``hold_near`` and ``hold_far`` (m) away;
     nearer or farther it kicks the ball on as the pressing bot does. So it waits for an approaching opponent and
-    kicks once one commits. HELIOS in the matched games: it stands with the ball (0.09 m/s) for 0.9 s a spell
-    on average, and the chance that it kicks in a given cycle is 20 % with our player within 0.3 m, 5-7 % at
-    0.4-1 m and 16 % beyond 1 m."""
+    kicks once one commits, as HELIOS's players do (docs/architecture.md, "Scripted adversaries")."""
     hold_far: float = 2.0
-    """See ``hold_near`` (m); ``hold_far <= hold_near``: it never holds. Of 1 and 2 m, 2 m gives the play
-    profile nearer HELIOS's against the shipped team (red alone on the ball 10 % of the play, spells of 0.62 s;
-    HELIOS 18 %, 0.81 s; without the hold 7 %, 0.34 s)."""
+    """See ``hold_near`` (m); ``hold_far <= hold_near``: it never holds."""
     hold_radius: float = 0.18
     """Where a holding player keeps the ball: this far from its centre (m; below ``kick_radius``), on the
     ball's bearing (HELIOS: a median 0.18 m)."""
@@ -229,12 +225,16 @@ def disc_to_square(u: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:
     return jnp.clip(x, -1.0, 1.0), jnp.clip(y, -1.0, 1.0)
 
 
-def _move_action(vx: jax.Array, vy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
-    """Body-frame velocity (m/s) -> action (a_x, a_y); scaled down (direction kept) to the speed limits."""
-    u = vx / jnp.where(vx >= 0.0, p.max_speed_forward, p.max_speed_backward)
-    v = vy / p.max_speed_lateral
+def _within_limits(u: jax.Array, v: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """A command in units of its limits -> action; scaled down (direction kept) into the unit disc."""
     scale = 1.0 / jnp.maximum(jnp.hypot(u, v), 1.0)
     return disc_to_square(u * scale, v * scale)
+
+
+def _move_action(vx: jax.Array, vy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
+    """Body-frame velocity (m/s) -> action (a_x, a_y); scaled down (direction kept) to the speed limits."""
+    return _within_limits(vx / jnp.where(vx >= 0.0, p.max_speed_forward, p.max_speed_backward),
+                          vy / p.max_speed_lateral)
 
 
 def _kick_action(dx: jax.Array, dy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
@@ -247,9 +247,7 @@ def _kick_action(dx: jax.Array, dy: jax.Array, p: BotParams) -> tuple[jax.Array,
 
 def _ball_velocity_action(vx: jax.Array, vy: jax.Array, p: BotParams) -> tuple[jax.Array, jax.Array]:
     """Body-frame ball velocity (m/s) -> kick action; scaled down (direction kept) to the kick speed limits."""
-    u, v = vx / p.kick_speed_forward, vy / p.kick_speed_lateral
-    scale = 1.0 / jnp.maximum(jnp.hypot(u, v), 1.0)
-    return disc_to_square(u * scale, v * scale)
+    return _within_limits(vx / p.kick_speed_forward, vy / p.kick_speed_lateral)
 
 
 def _segment_distance(px, py, ax, ay, bx, by):
