@@ -15,19 +15,30 @@ import gc  # noqa: E402
 
 import pytest  # noqa: E402
 
+# XLA:CPU maps every compiled kernel into memory, three mappings each, and a jitted function keeps its programs for
+# as long as it lives (module-level functions with static arguments, for the whole session). An xdist worker that
+# runs half the suite passes Linux's default limit of 65,530 mappings per process (vm.max_map_count), and the next
+# compilation then crashes the worker with SIGSEGV or SIGABRT inside backend_compile_and_load. After a test that
+# leaves more than this many mappings, the compiled programs are dropped; those needed again come back from the
+# persistent cache above. test_env.py alone reaches about 30,000 mappings when nothing is dropped.
+MAX_MAPPINGS = 15_000
 
-@pytest.fixture(autouse=True, scope="module")
+
+def _mappings() -> int | None:
+    """The number of memory mappings of this process, or None where /proc is absent (no such limit there)."""
+    try:
+        with open("/proc/self/maps") as f:
+            return sum(1 for _ in f)
+    except OSError:
+        return None
+
+
+@pytest.fixture(autouse=True)
 def _release_compiled_programs():
-    """Drop JAX's compiled programs after each test module.
-
-    XLA:CPU maps every compiled kernel into memory, three mappings each, and a jitted function keeps its programs
-    for as long as it lives; module-level functions with static arguments live for the whole session. One xdist
-    worker that runs half the suite otherwise passes Linux's default limit of 65,530 mappings per process
-    (vm.max_map_count), and the next compilation crashes the worker (SIGSEGV or SIGABRT inside
-    backend_compile_and_load). Programs that a later module needs again come back from the persistent cache above.
-    """
     yield
-    import jax
+    count = _mappings()
+    if count is not None and count > MAX_MAPPINGS:
+        import jax
 
-    jax.clear_caches()
-    gc.collect()
+        jax.clear_caches()
+        gc.collect()
