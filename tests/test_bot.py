@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -232,14 +234,52 @@ def test_formation_field_players_hold_their_line_while_an_opponent_has_the_ball(
 
 def test_formation_field_player_chases_a_ball_it_reaches_first():
     """With no opponent near a loose ball, the formation bot's closest field player leaves the line for it and
-    the other one stays on the line."""
+    the other one stays on the line (passes off, so that the ball does not go to the other one afterwards)."""
     env, params = _env(3)
     params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
     ball = (0.2, 0.6)
     state = _line_state(env, params, ball, dribbler=None)
-    end = _rollout(env, params, state, 5.0, _red_plays(formation_policy, params))
+    bot = BotParams.from_env(params, formation=True, pass_max_distance=0.0)
+    end = _rollout(env, params, state, 5.0, lambda o: bot_policy(None, o, params, bot).at[:, :3].set(0.0))
     d = sorted(float(np.hypot(*(np.asarray(end.pose[0, k, :2]) - np.asarray(end.ball_pos[0])))) for k in (4, 5))
     assert d[0] < 0.35 and d[1] > 0.6
+
+
+def test_formation_field_player_shoots_near_goal_and_passes_or_dribbles_farther():
+    """A pressed red field player (blue's player within BotParams.hold_near) in its own half passes to the
+    teammate with an open lane; with no open teammate it dribbles forward, sideways away from the presser, at
+    dribble_speed; near blue's goal (within shot_range) it shoots at the goal; with shot_range inf it kicks at
+    blue's goal from its own half, as the bot did before passes. Red kicks as a Sim2D player; blue stands."""
+    env, params = _env(3)
+    params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0, sim2d_kick=(False, True))
+    bot = BotParams.from_env(params, formation=True)
+
+    def kick(passer, presser, ball, bot, seconds=0.5):
+        blue = np.array([[-2.5, 0.0, 0.0], presser, (-2.0, -1.5, 0.0)], np.float32)
+        red = np.array([[2.5, 0.0, np.pi], passer, [0.6, 1.2, np.pi]], np.float32)
+        state = env.make_state(np.concatenate([blue, red])[None], np.array([ball], np.float32),
+                               np.array([[3, 3]]), field_level=3, params=params)
+        end = _rollout(env, params, state, seconds, lambda o: bot_policy(None, o, params, bot).at[:, :3].set(0.0))
+        return np.asarray(end.ball_pos[0]), np.asarray(end.ball_vel[0])
+
+    def angle(u, v):
+        return float(np.degrees(np.arccos(np.dot(u, v) / np.linalg.norm(u) / np.linalg.norm(v))))
+
+    own_half = dict(passer=(0.5, 0.0, np.pi), presser=(0.3, -0.2, 0.0), ball=(0.35, 0.0))
+    _, v = kick(**own_half, bot=bot)
+    assert angle(v, np.array([0.6, 1.2]) - own_half["ball"]) < 20          # to the open teammate
+    _, v = kick(**own_half, bot=bot.replace(pass_max_distance=0.0))         # no teammate in reach: dribble
+    assert v[0] < -0.1 and v[1] > 0.02 and np.hypot(*v) < 0.36             # forward (-x for red), away from blue
+    _, v = kick(**own_half, bot=bot.replace(shot_range=math.inf))
+    assert v[0] < 0 and angle(v, np.array([-1.0, 0.0])) < 30 and np.hypot(*v) > 0.4   # at blue's goal
+
+    near_goal = dict(passer=(-1.4, 0.1, np.pi), presser=(-1.55, -0.1, 0.0), ball=(-1.55, 0.1))
+    pos, v = kick(**near_goal, bot=bot, seconds=0.3)
+    assert v[0] < -0.3 and abs(pos[1] + v[1] / v[0] * (-2.7 - pos[0])) < params.goal_widths[3] / 2
+    _, v = kick(**near_goal, bot=bot.replace(shot_range=0.0, pass_max_distance=0.0), seconds=0.3)
+    assert np.hypot(*v) < 0.36                                             # out of range everywhere: no shot
+    with pytest.raises(ValueError, match=r"BotParams.dribble_evade=-1.0 must be >= 0"):
+        BotParams.from_env(params, formation=True, dribble_evade=-1.0)
 
 
 def test_mixtures_of_adversaries_give_each_game_one_policy():
@@ -265,8 +305,9 @@ def test_mixtures_of_adversaries_give_each_game_one_policy():
 
 def test_formation_field_player_cuts_off_a_rolling_ball():
     """A ball shot past red's line: the formation bot's field player runs to where the ball's predicted path
-    meets it (BotParams.intercept_*, HELIOS's intercept) and clears it; with no prediction (one step of zero
-    time: only a ball already kickable counts) the ball rolls on."""
+    meets it (BotParams.intercept_*, HELIOS's intercept) and stops most of its run (out of shot range it
+    dribbles it on, no longer clears it at full power); with no prediction (one step of zero time: only a ball
+    already kickable counts) the ball rolls on."""
     env, params = _env(3)
     params = params.replace(noise_pos_actor=0.0, noise_vel_actor=0.0)
     blue = np.array([[-2.5, 0.0, 0.0], (-2.0, 1.5, 0.0), (-2.0, -1.5, 0.0)], np.float32)
@@ -283,13 +324,13 @@ def test_formation_field_player_cuts_off_a_rolling_ball():
         for _ in range(12):   # 12 x 0.25 s
             s = _rollout(env, params, s, 0.25, policy)
             d.append(float(np.hypot(*(np.asarray(s.pose[0, 4, :2]) - np.asarray(s.ball_pos[0])))))
-        return min(d), float(np.asarray(s.ball_pos[0, 0]))
+        return min(d), float(np.asarray(s.ball_pos[0, 0])), float(np.asarray(s.ball_vel[0, 0]))
 
     bot = BotParams.from_env(params, formation=True)
-    reached, ball_x = closest_approach(bot)
-    assert reached < bot.kick_radius and ball_x < 0.5       # met the ball and sent it back (measured: 0.18 m, -0.04)
-    _, passed_x = closest_approach(bot.replace(intercept_steps=1, intercept_dt=0.0))
-    assert passed_x > 1.2                                     # the ball rolled on past it (measured: 1.43)
+    reached, ball_x, ball_vx = closest_approach(bot)
+    _, passed_x, passed_vx = closest_approach(bot.replace(intercept_steps=1, intercept_dt=0.0))
+    assert passed_x > 1.2 and passed_vx > 0.2                 # the ball rolled on past it (measured: 1.43)
+    assert reached < 0.3 and ball_x < passed_x - 0.25 and ball_vx < passed_vx - 0.1   # met it and slowed it
 
 
 def test_formation_field_player_holds_the_ball_until_an_opponent_commits():
@@ -312,8 +353,8 @@ def test_formation_field_player_holds_the_ball_until_an_opponent_commits():
     bot = BotParams.from_env(params, formation=True)
     gap, speed, moved = play((0.5, 0.6, 0.0), bot)
     assert gap == pytest.approx(bot.hold_radius, abs=0.01) and speed < 0.02 and moved < 0.05   # held
-    gap, _, _ = play((0.5, 0.6, 0.0), bot.replace(hold_far=0.0))
-    assert gap > 0.5                                           # kicked on at once (measured: 1.3 m)
+    gap, _, _ = play((0.5, 0.6, 0.0), bot.replace(hold_far=0.0), seconds=1.0)
+    assert gap > 0.5                                           # passed on at once
     gap, _, _ = play((0.35, 0.25, 0.0), bot, seconds=1.0)
     assert gap > 0.4                                           # pressed within hold_near: kicked
     with pytest.raises(ValueError, match=r"BotParams.hold_radius=0.25 must lie in \(0, kick_radius=0.2\)"):

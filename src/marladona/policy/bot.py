@@ -33,7 +33,9 @@ times are found on the ball's predicted path (``intercept_*``, as HELIOS's inter
 to where it meets the ball, so it cuts off passes and shots. So unlike the pressing bot, whose closest field
 player always runs at the ball, it lets an opponent dribble up to its line. A field player on the ball holds it
 (``hold_*``): it stands and keeps the ball close while an opponent approaches, and kicks it on once one commits
-or none is near, as HELIOS's players do.
+or none is near, as HELIOS's players do. It shoots only within ``shot_range`` of the goal; farther it passes to
+the field player with the clearest lane (``pass_*``) or, with none open, dribbles forward away from the nearest
+opponent (``dribble_*``), as HELIOS keeps the ball instead of kicking it at goal from its own half.
 
 The shot target is the point of the opponent goal mouth (``shot_candidates`` points spread over
 ``shot_spread`` of the goal half width) whose segment from the ball passes farthest from the observed
@@ -181,6 +183,33 @@ class BotParams:
     hold_gain: float = 5.0
     """A holding player's kick commands a ball velocity of this many m/s per metre between the ball and its hold
     point (1/s), within the kick speed limits."""
+    shot_range: float = 1.5
+    """Formation style: a field player shoots only with the ball within this distance (m) of the opponent goal's
+    centre; farther, it passes to an open teammate or dribbles, as HELIOS does (its goalward kicks come from
+    within about half the half length of the goal). ``math.inf``: it shoots from anywhere, as the pressing bot."""
+    pass_clearance: float = 0.3
+    """A teammate is open for a pass when every observed opponent ahead of the ball (along the pass) is farther
+    than this (m) from the segment from the ball to it ..."""
+    pass_min_distance: float = 0.4
+    """... and it is between this ..."""
+    pass_max_distance: float = 2.5
+    """... and this distance (m) from the ball; the teammate it takes for its keeper is never one (HELIOS's
+    goalie makes 12 % of its team's kicks; with the goalie as a receiver ours made 42 %). Among open teammates
+    the passer picks the one whose lane is clearest (lanes clearer than ``shot_clearance_cap`` count as fully
+    open), plus ``pass_forward`` per metre the receiver stands ahead of the ball."""
+    pass_forward: float = 0.2
+    """See ``pass_max_distance`` (score per metre of forward progress)."""
+    pass_arrival_speed: float = 0.3
+    """A pass is kicked so that the ball, rolling out with ``ball_damping``, would still move this fast (m/s)
+    when it has covered the distance to the receiver; within the kick speed limits."""
+    dribble_speed: float = 0.3
+    """With no open teammate, out of shot range, a field player dribbles: it kicks the ball at this speed (m/s)
+    forward, turned away from the opponent nearest the ball, and follows it; below ``max_speed_forward``, so it
+    keeps up with the ball."""
+    dribble_evade: float = 0.8
+    """The dribble goes forward and this much sideways per unit forward (>= 0), times the sideways part of the
+    unit vector from the opponent nearest the ball to the ball: at most atan(0.8) = 39 degrees off forward, away
+    from an opponent beside the ball, and straight on past one far ahead or behind."""
 
     @classmethod
     def from_env(cls, env_params, **overrides) -> BotParams:
@@ -198,6 +227,13 @@ class BotParams:
         if bad:
             raise ValueError(f"BotParams.hold_radius={bot.hold_radius} must lie in (0, kick_radius="
                              f"{bot.kick_radius}): the held ball stays kickable")
+        try:
+            evade = float(bot.dribble_evade)
+        except TypeError:
+            evade = 0.0
+        if not evade >= 0.0:
+            raise ValueError(f"BotParams.dribble_evade={bot.dribble_evade} must be >= 0 (sideways per unit "
+                             "forward, away from the nearest opponent)")
         return bot
 
 
@@ -341,6 +377,35 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     best = jnp.argmax(score, axis=-1)
     tx = jnp.take_along_axis(tx_c, best[..., None], axis=-1)[..., 0]
     ty = jnp.take_along_axis(ty_c, best[..., None], axis=-1)[..., 0]
+    if p.formation:
+        # HELIOS shoots only near the goal; farther, a field player passes to an open teammate or dribbles
+        releases = ~is_keeper & (jnp.hypot(hl - bx, by) > p.shot_range)
+        lane = _segment_distance(ox[..., None, :], oy[..., None, :], bx[..., None, None], by[..., None, None],
+                                 mx[..., None], my[..., None])                  # [B, A, N mates, N opps]
+        # an opponent behind the ball (seen along the pass) cannot cut it off
+        ahead = ((ox[..., None, :] - bx[..., None, None]) * (mx - bx[..., None])[..., None]
+                 + (oy[..., None, :] - by[..., None, None]) * (my - by[..., None])[..., None]) > 0.0
+        lane = jnp.min(jnp.where(omask[..., None, :] & ahead, lane, big), axis=-1)
+        d_pass = jnp.hypot(mx - bx[..., None], my - by[..., None])
+        open_mate = (mmask & ~mate_keeper & (lane > p.pass_clearance) & (d_pass > p.pass_min_distance)
+                     & (d_pass < p.pass_max_distance))
+        pass_score = jnp.minimum(lane, p.shot_clearance_cap) + p.pass_forward * (mx - bx[..., None])
+        receiver = jnp.argmax(jnp.where(open_mate, pass_score, -big), axis=-1)[..., None]
+        passes = releases & open_mate.any(axis=-1)
+        dribbles = releases & ~passes
+        rx = jnp.take_along_axis(mx, receiver, axis=-1)[..., 0]
+        ry = jnp.take_along_axis(my, receiver, axis=-1)[..., 0]
+        rd = jnp.take_along_axis(d_pass, receiver, axis=-1)[..., 0]
+        # the dribble: forward, turned sideways away from the opponent nearest the ball
+        d_opp_ball = jnp.where(omask, jnp.hypot(ox - bx[..., None], oy - by[..., None]), big)
+        nearest = jnp.argmin(d_opp_ball, axis=-1)[..., None]
+        awx = bx - jnp.take_along_axis(ox, nearest, axis=-1)[..., 0]
+        awy = by - jnp.take_along_axis(oy, nearest, axis=-1)[..., 0]
+        aw_n = jnp.where(omask.any(axis=-1), jnp.maximum(jnp.hypot(awx, awy), _EPS), jnp.inf)
+        tx = jnp.where(passes, rx, jnp.where(dribbles, bx + 1.0, tx))
+        ty = jnp.where(passes, ry, jnp.where(dribbles, by + p.dribble_evade * awy / aw_n, ty))
+        # ball speed of the release: a pass still rolls at pass_arrival_speed at the receiver
+        release_speed = jnp.where(passes, p.ball_damping * rd + p.pass_arrival_speed, p.dribble_speed)
 
     # --- attacker ---------------------------------------------------------------------------------------
     # Misalignment: angle from the desired agent direction seen from the ball (away from the target) to the
@@ -397,6 +462,9 @@ def bot_policy(key: jax.Array | None, obs: AgentObs, env_params, bot: BotParams 
     aw = jnp.clip(p.yaw_gain * jnp.arctan2(rby, rbx) / p.max_yaw_rate, -1.0, 1.0)
     akx, aky = _kick_action(kdx, kdy, p)
     if p.formation:
+        norm = jnp.maximum(jnp.hypot(att_kx, att_ky), _EPS)
+        rkx, rky = _ball_velocity_action(release_speed * att_kx / norm, release_speed * att_ky / norm, p)
+        akx, aky = jnp.where(releases, rkx, akx), jnp.where(releases, rky, aky)
         # HELIOS's hold: a field player on the ball stands and keeps it at hold_radius until an opponent commits
         d_opp = jnp.min(jnp.where(omask, jnp.hypot(ox - x[..., None], oy - y[..., None]), big), axis=-1)
         holds = (is_attacker & ~is_keeper & (d_ball_self < p.kick_radius)
