@@ -193,9 +193,8 @@ class BotParams:
     pass_min_distance: float = 0.4
     """... and it is between this ..."""
     pass_max_distance: float = 2.5
-    """... and this distance (m) from the ball; the teammate it takes for its keeper is never one (HELIOS's
-    goalie makes 12 % of its team's kicks; with the goalie as a receiver ours made 42 %). Among open teammates
-    the passer picks the one whose lane is clearest (lanes clearer than ``shot_clearance_cap`` count as fully
+    """... and this distance (m) from the ball; the teammate it takes for its keeper is never one. Among open
+    teammates the passer picks the one whose lane is clearest (lanes clearer than ``shot_clearance_cap`` count as fully
     open), plus ``pass_forward`` per metre the receiver stands ahead of the ball."""
     pass_forward: float = 0.2
     """See ``pass_max_distance`` (score per metre of forward progress)."""
