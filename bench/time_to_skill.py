@@ -188,6 +188,9 @@ def main() -> None:
                          f"SelfPlayConfig.share; default {TrainConfig().selfplay.share[-1]})")
     ap.add_argument("--trigger-win-rate", type=float, default=TrainConfig().stages.trigger_win_rate,
                     help="training win rate that moves the run to its next stage (StageConfig.trigger_win_rate)")
+    ap.add_argument("--stage-max-iterations", type=int, default=TrainConfig().stages.max_iterations,
+                    help="most iterations a stage other than the last runs before the run moves on without its "
+                         "trigger (StageConfig.max_iterations; 0: wait for the trigger)")
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
     ap.add_argument("--previous-recipe", action="store_true",
                     help="the recipe before static first: a quarter of the games static from the start, one "
@@ -208,7 +211,8 @@ def main() -> None:
     if args.export_only:
         print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
         return
-    stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate)
+    stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate,
+                                       max_iterations=args.stage_max_iterations)
     static_share, initial = TrainConfig().static_share, args.initial_levels
     if args.previous_recipe:
         stage_config = dataclasses.replace(stage_config, team_size_min=(3,), team_size_max=(3,),

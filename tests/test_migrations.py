@@ -46,7 +46,7 @@ def test_format1_run_loads_with_its_saved_values():
     assert (config.seed, config.devices, config.num_envs, config.static_share) == (5, 1, 1, 1.0)
     assert (config.initial_field_level, config.initial_ball_level) == (0, 10)
     assert config.stages == StageConfig(team_size_min=(1,), team_size_max=(1,), dense_scale=(0.5,),
-                                        static_share=(0.5,))
+                                        static_share=(0.5,), max_iterations=0)
     assert config.env_params.ball_coupled_mass == 27.4
     assert config.env_params.contact_model == 1          # trained on the physics before contact model 2
     trainer = Trainer(config)
@@ -108,7 +108,8 @@ def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
     _, shipped = marladona.load_checkpoint(ROOT / "pretrained" / "3v3-cm1")
     default = TrainConfig()
     assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
-        default.static_share, default.stages, default.initial_field_level, default.initial_ball_level)
+        default.static_share, dataclasses.replace(default.stages, max_iterations=0), default.initial_field_level,
+        default.initial_ball_level)
     assert shipped.env == default.env and shipped.env_params == model_1
 
 
@@ -149,6 +150,16 @@ def test_format7_configs_kept_their_kl_target_without_dense_rewards():
     assert migrations.config_from_saved(old, 7).selfplay.sparse_desired_kl is None
     assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).selfplay == TrainConfig().selfplay
     assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.selfplay.sparse_desired_kl is None
+
+
+def test_format8_stages_waited_for_their_trigger():
+    fresh = config_to_dict(TrainConfig())
+    assert TrainConfig().stages.max_iterations == 600
+    assert migrations.config_from_saved(fresh, migrations.FORMAT_VERSION).stages == TrainConfig().stages
+    old = {**fresh, "stages": {k: v for k, v in fresh["stages"].items() if k != "max_iterations"}}
+    assert migrations.config_from_saved(old, 8).stages == dataclasses.replace(TrainConfig().stages,
+                                                                              max_iterations=0)
+    assert marladona.load_checkpoint(ROOT / "pretrained" / "3v3").config.stages.max_iterations == 0
 
 
 def test_format5_configs_counted_the_standing_teams_in_the_selfplay_trigger():

@@ -35,7 +35,7 @@ def _feed(config: StageConfig, outcomes) -> list[int]:
 
 def test_trigger_needs_a_full_window_of_the_stage_at_the_win_rate():
     config = StageConfig(trigger_win_rate=0.5, window=3, min_iterations=4, team_size_min=(2, 3),
-                         team_size_max=(2, 3), dense_scale=(1.0, 0.0))
+                         team_size_max=(2, 3), dense_scale=(1.0, 0.0), max_iterations=0)
     # Won from the start: the first trigger waits for min_iterations (4), the second for 4 more of stage 1,
     # and there is no stage 3 to move to.
     assert _feed(config, [(10, 10)] * 12) == [0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 2]
@@ -48,6 +48,23 @@ def test_trigger_needs_a_full_window_of_the_stage_at_the_win_rate():
     assert _feed(config, [(0, 0)] * 6) == [0] * 6
     # With no stages the trigger never moves the run.
     assert _feed(StageConfig.off(), [(10, 10)] * 60) == [0] * 60
+
+
+def test_a_stage_ends_after_max_iterations_without_its_trigger():
+    config = StageConfig(trigger_win_rate=0.5, window=3, min_iterations=4, max_iterations=6, team_size_min=(2, 3),
+                         team_size_max=(2, 3), dense_scale=(1.0, 0.0))
+    # Never won: each stage but the last runs 6 iterations; the last stays.
+    assert _feed(config, [(0, 10)] * 16) == [0] * 5 + [1] * 6 + [2] * 5
+    # Won: the trigger still moves the run at min_iterations, and the limit counts each stage anew.
+    assert _feed(config, [(10, 10)] * 4 + [(0, 10)] * 7) == [0] * 3 + [1] * 6 + [2] * 2
+    # No finished games at all: the limit still ends the stage (a stage in which no game ends holds no run).
+    assert _feed(config, [(0, 0)] * 7) == [0] * 5 + [1] * 2
+    # 0 waits forever.
+    assert _feed(dataclasses.replace(config, max_iterations=0), [(0, 10)] * 40) == [0] * 40
+    for bad, match in ((3, r"max_iterations=3 must be 0 \(no limit\) or at least 4.*min_iterations=4"),
+                       (-1, r"StageConfig.max_iterations=-1")):
+        with pytest.raises(ValueError, match=match):
+            dataclasses.replace(config, max_iterations=bad)
 
 
 def test_stage_params_replace_team_sizes_and_dense_scale():

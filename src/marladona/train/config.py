@@ -108,6 +108,10 @@ class StageConfig:
     """Iterations whose finished training games the trigger's win rate covers (only the current stage's)."""
     min_iterations: int = 50
     """Fewest iterations a stage runs before the trigger may fire again (the public code's gap: 100)."""
+    max_iterations: int = 600
+    """Most iterations a stage (other than the last) runs: when the trigger has not fired by then, the run moves
+    to the next stage anyway; 0 waits for the trigger forever. A stage the trainee cannot win at the trigger's
+    rate would otherwise hold the run for good (docs/performance.md, "Time to skill", says why 600)."""
     team_size_min: tuple[int, ...] = (1, 3)
     """EnvParams.team_size_min of stages 1, 2, ...: the default keeps 1-3 players per team in stage 1 (the
     first games against the bot) and plays 3v3 only from the second trigger on."""
@@ -125,7 +129,7 @@ class StageConfig:
     @classmethod
     def off(cls) -> StageConfig:
         """No stages: the run plays its EnvParams throughout."""
-        return cls(team_size_min=(), team_size_max=(), dense_scale=(), static_share=())
+        return cls(team_size_min=(), team_size_max=(), dense_scale=(), static_share=(), max_iterations=0)
 
     @property
     def num_stages(self) -> int:
@@ -141,6 +145,12 @@ class StageConfig:
         check_range("StageConfig.trigger_win_rate", self.trigger_win_rate, 0.0, 1.0, lo_open=True)
         check_int("StageConfig.window", self.window, 1, 100_000)
         check_int("StageConfig.min_iterations", self.min_iterations, 0, 100_000_000)
+        check_int("StageConfig.max_iterations", self.max_iterations, 0, 100_000_000)
+        least = max(self.window, self.min_iterations)
+        if 0 < self.max_iterations < least:
+            raise ValueError(f"StageConfig.max_iterations={self.max_iterations} must be 0 (no limit) or at least "
+                             f"{least}, the iterations the trigger needs (StageConfig.window={self.window}, "
+                             f"StageConfig.min_iterations={self.min_iterations})")
         for name in ("team_size_max", "dense_scale"):
             if len(getattr(self, name)) != self.num_stages:
                 raise ValueError(f"StageConfig.{name}={getattr(self, name)!r} has {len(getattr(self, name))} "

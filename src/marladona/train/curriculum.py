@@ -2,7 +2,8 @@
 
 Stage 0 plays the run's ``EnvParams`` as configured. Every time the win rate of the training games over the
 last ``StageConfig.window`` iterations reaches ``StageConfig.trigger_win_rate`` (and the current stage has run
-at least ``StageConfig.min_iterations`` iterations), the run moves to the next stage, whose team-size range and
+at least ``StageConfig.min_iterations`` iterations), or when the stage has run ``StageConfig.max_iterations``
+iterations without it, the run moves to the next stage, whose team-size range and
 dense-reward multiplier replace those of ``EnvParams`` (and, if given, its share of games against a standing red
 team replaces ``TrainConfig.static_share``). This is the paper's "adapt the maximum number of players
 according to the policy performance" and its removal of the dense rewards at a win rate, as one mechanism; the
@@ -82,13 +83,16 @@ def window_win_rate(state: StageState) -> jax.Array:
 def advance(state: StageState, wins: jax.Array, games: jax.Array, config: StageConfig) -> StageState:
     """Record one iteration's finished training games and move to the next stage when the trigger holds:
     a full window of this stage's iterations, at least ``min_iterations`` of them, a win rate of at least
-    ``trigger_win_rate``, and a stage left to move to. A new stage starts with an empty window."""
+    ``trigger_win_rate``, and a stage left to move to; or ``max_iterations`` (when not 0) of this stage played
+    without it, and a stage left. A new stage starts with an empty window."""
     slot = state.iterations % config.window
     recorded = StageState(stage=state.stage, iterations=state.iterations + 1,
                           wins=state.wins.at[slot].set(wins.astype(jnp.float32)),
                           games=state.games.at[slot].set(games.astype(jnp.float32)))
-    fire = ((recorded.iterations >= max(config.window, config.min_iterations))
-            & (window_win_rate(recorded) >= config.trigger_win_rate) & (recorded.stage < config.num_stages))
+    won = ((recorded.iterations >= max(config.window, config.min_iterations))
+           & (window_win_rate(recorded) >= config.trigger_win_rate))
+    timed_out = (recorded.iterations >= config.max_iterations) if config.max_iterations else False
+    fire = (won | timed_out) & (recorded.stage < config.num_stages)
     fresh = init_stage_state(config)
     return jax.tree.map(lambda new, cont: jnp.where(fire, new, cont),
                         fresh.replace(stage=recorded.stage + 1), recorded)

@@ -28,6 +28,8 @@ Versions:
    ``EnvParams.goalie_catch``, off by default, as every earlier run played). Earlier states start it at 0.
 8. The self-play config says what KL target the adaptive learning rate has once the dense rewards are removed
    (``selfplay.sparse_desired_kl``). Every earlier run kept ``ppo.desired_kl`` (None).
+9. A curriculum stage ends after at most ``stages.max_iterations`` iterations. Every earlier run waited for its
+   trigger (0).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from typing import Any
 from marladona.env.params import EnvParams
 from marladona.train.config import SelfPlayConfig, TrainConfig, config_from_dict, config_to_dict
 
-FORMAT_VERSION = 8
+FORMAT_VERSION = 9
 """The version this code writes."""
 
 _NO_STAGES = {"team_size_min": [], "team_size_max": [], "dense_scale": [], "static_share": []}
@@ -106,6 +108,14 @@ def config_v7_to_v8(config: dict[str, Any]) -> dict[str, Any]:
     return {**config, "selfplay": {"sparse_desired_kl": None, **selfplay}}
 
 
+def config_v8_to_v9(config: dict[str, Any]) -> dict[str, Any]:
+    """Version 8 to 9: the stages of runs of versions 1 to 8 waited for their trigger however long it took."""
+    stages = config.get("stages")
+    if not isinstance(stages, dict):
+        return config
+    return {**config, "stages": {"max_iterations": 0, **stages}}
+
+
 def _fill_missing(saved: Any, fresh: Any) -> Any:
     """``saved`` with the keys of ``fresh`` that it lacks (nested dicts), taken from ``fresh``."""
     if not isinstance(saved, dict) or not isinstance(fresh, dict):
@@ -156,10 +166,15 @@ def state_v7_to_v8(state: dict[str, Any], template: dict[str, Any]) -> dict[str,
     return state
 
 
+def state_v8_to_v9(state: dict[str, Any], template: dict[str, Any]) -> dict[str, Any]:
+    """Version 8 to 9: the training state is unchanged (only the config gained ``stages.max_iterations``)."""
+    return state
+
+
 CONFIG_MIGRATIONS: dict[int, Callable[[dict[str, Any]], dict[str, Any]]] = {1: config_v1_to_v2, 2: config_v2_to_v3,
                                                                           3: config_v3_to_v4, 4: config_v4_to_v5,
                                                                           5: config_v5_to_v6, 6: config_v6_to_v7,
-                                                                          7: config_v7_to_v8}
+                                                                          7: config_v7_to_v8, 8: config_v8_to_v9}
 """``CONFIG_MIGRATIONS[k]``: a saved config dict of version ``k`` to one of version ``k + 1``."""
 STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str, Any]]] = {1: state_v1_to_v2,
                                                                                          2: state_v2_to_v3,
@@ -167,7 +182,8 @@ STATE_MIGRATIONS: dict[int, Callable[[dict[str, Any], dict[str, Any]], dict[str,
                                                                                          4: state_v4_to_v5,
                                                                                          5: state_v5_to_v6,
                                                                                          6: state_v6_to_v7,
-                                                                                         7: state_v7_to_v8}
+                                                                                         7: state_v7_to_v8,
+                                                                                         8: state_v8_to_v9}
 """``STATE_MIGRATIONS[k]``: a saved training state (state dict) of version ``k`` to one of version ``k + 1``,
 given the state dict of the current code's initial state."""
 
