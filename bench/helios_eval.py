@@ -7,7 +7,9 @@ the scenario's box, every player placed as at a training reset. ``native`` gives
 rcssserver's movement and kick parameters, ``matched`` our agents' top speed, acceleration and kick speed. Game
 ``i`` of a scenario has seed ``seed + i`` in every mode, so both modes start from the same positions. A game is
 our evaluation game, the paper's: one half of 30 s that the first goal ends (``--halves 2 --half-time 15
---no-end-on-goal``: two halves of 15 s, play going on after a goal).
+--no-end-on-goal``: two halves of 15 s, play going on after a goal). ``--lineup`` gives HELIOS's players other
+uniform numbers, and so other roles of its formation (default 1 to the team size: in 3v3 its goalie and two
+centre backs).
 
 Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
 goals, where the ball was in play, HELIOS's goalie catches, both teams' spread), then a final JSON line
@@ -22,7 +24,7 @@ Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base direct
 ``sample_player``; exits with status 2 naming it otherwise.
 
     python bench/helios_eval.py [--checkpoint pretrained/3v3] [--games 20] [--half-time 30] [--halves 1]
-                                [--no-end-on-goal] [--out DIR]
+                                [--no-end-on-goal] [--lineup 1 7 11] [--out DIR]
 """
 
 from __future__ import annotations
@@ -99,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--end-on-goal", action=argparse.BooleanOptionalAction, default=True,
                     help="the first goal ends the game (default: on; with one 30 s half, the game of our "
                          "evaluation suite and of the paper)")
+    ap.add_argument("--lineup", type=int, nargs="+", default=None, metavar="UNUM",
+                    help="HELIOS's uniform numbers, one per player (default 1 to the team size: its goalie and "
+                         "centre backs in 3v3); HELIOS plays the roles its formation gives them, e.g. 1 7 11")
     ap.add_argument("--seed", type=int, default=0, help="seed of game 0 of each scenario (default 0)")
     ap.add_argument("--helios-dir", default=None, help="helios-base directory (default: $MARLADONA_HELIOS_DIR)")
     ap.add_argument("--game-timeout", type=float, default=600.0, help="wall seconds per game at most")
@@ -112,6 +117,11 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--half-time={a.half_time} is out of range; allowed 0.1..36000")
     if not 1 <= a.team_size <= 11:
         ap.error(f"--team-size={a.team_size} is out of range; allowed 1..11")
+    lineup = tuple(a.lineup or ())
+    if lineup and (len(lineup) != a.team_size or len(set(lineup)) != len(lineup)
+                   or not all(1 <= u <= 11 for u in lineup)):
+        ap.error(f"--lineup={' '.join(map(str, lineup))}: allowed {a.team_size} distinct uniform numbers in "
+                 "1..11 (one per player of --team-size)")
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
     if not modes or any(m not in MODES for m in modes):
         ap.error(f"--modes={a.modes!r}: allowed a list of {', '.join(MODES)}")
@@ -139,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                 r = run_sim2d_games(cmd, 1, blue=a.checkpoint, team_size=a.team_size, half_time_s=a.half_time,
                                     halves=a.halves, end_on_goal=a.end_on_goal, seed=a.seed + i,
                                     game_timeout_s=a.game_timeout, capabilities=mode, scenario=scen,
-                                    record_dir=record, record_start=i)
+                                    record_dir=record, record_start=i, lineup=lineup)
                 g, game = r["per_game"][0], r["format"]
                 per[mode][scen.name].append(g)
                 done += 1
@@ -147,7 +157,8 @@ def main(argv: list[str] | None = None) -> int:
                       f"{g['score']['l']} HELIOS, ownership {100 * g['blue']['ownership']:.0f} / "
                       f"{100 * g['red']['ownership']:.0f} %, {g['cycles_per_s'] or 0:.0f} cycles/s, "
                       f"{time.perf_counter() - t0:.0f} s", flush=True)
-    out = {"checkpoint": a.checkpoint, "team_size": a.team_size, **game,
+    out = {"checkpoint": a.checkpoint, "team_size": a.team_size, "lineup": list(lineup or range(1, a.team_size + 1)),
+           **game,
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
     what = f"{game['halves']} x {game['half_time_s']:g} s" + (", the first goal ends it" if game["end_on_goal"] else "")
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, games of {what}; "

@@ -258,3 +258,28 @@ def test_evaluate_on_the_sim2d_pitch_plays_its_narrower_goal(monkeypatch, capsys
         main(["evaluate", "--checkpoint", "pretrained/3v3", "--sim2d-pitch", "--field-level", "3"])
     assert exit_info.value.code == 2
     assert "sim2d_pitch and field_level=3 exclude each other" in " ".join(capsys.readouterr().err.split())
+
+
+def test_evaluate_passes_the_sim2d_lineup_and_records_it(monkeypatch, capsys):
+    """``--sim2d-lineup`` reaches the Sim2D games and each sim2d cell records the numbers played (the default:
+    1 to the team size)."""
+    import marladona.sim2d.evaluate as sim2d_evaluate
+    from marladona.cli import main
+
+    summary = {"blue": {"goals": 1, "ownership": 0.5, "passes": 0, "ownership_losses": 0, "catches": 0},
+               "red": {"goals": 0, "ownership": 0.2, "passes": 0, "ownership_losses": 0, "catches": 0},
+               "duration_s": 3.0}
+    seen = []
+
+    def fake(team_cmd, games, **kw):
+        seen.append(kw["lineup"])
+        return {"per_game": [summary] * games, "format": {"halves": 1, "half_time_s": 30.0, "end_on_goal": True}}
+
+    monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", fake)
+    base = ["evaluate", "--checkpoint", "pretrained/3v3", "--games", "2", "--json", "--opponents", "sim2d",
+            "--scenarios", "equal", "--sim2d-team-cmd", "true"]
+    for extra, want in (([], [1, 2, 3]), (["--sim2d-lineup", "1", "7", "11"], [1, 7, 11])):
+        assert main(base + extra) == 0
+        line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert line["win"] == 2 and [c["lineup"] for c in line["cells"]] == [want]
+    assert seen == [(), (1, 7, 11)]

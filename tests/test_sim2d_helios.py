@@ -74,3 +74,28 @@ def test_helios_plays_from_scenario_starts_and_the_game_is_recorded(tmp_path):
     assert log["teams"] == ("HELIOS", "MARLadona") and len(log["players"]) == 6
     np.testing.assert_allclose(log["ball"][0], g["starts"][0], atol=1e-3)
     assert g["red"]["ownership"] > 0.0  # HELIOS played the ball
+
+
+def test_helios_plays_the_roles_of_its_lineup(tmp_path):
+    """With ``lineup`` (1, 7, 11) HELIOS fields an offensive half and its centre forward, which play farther from
+    its goal than the two centre backs of the default numbering; librcsc accepts the numbers."""
+    import numpy as np
+
+    from marladona.sim2d.evaluate import run_sim2d_games
+    from marladona.viz.replay import load_replay
+
+    cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
+    depth = {}
+    for lineup in ((), (1, 7, 11)):
+        out = tmp_path / (",".join(map(str, lineup)) or "default")
+        r = run_sim2d_games(cmd, games=1, team_size=3, half_time_s=20.0, halves=1, end_on_goal=False,
+                            log_dir=str(out), game_timeout_s=600, record_dir=str(out), lineup=lineup,
+                            scenario="equal")
+        assert r["client_warnings"] == [] and not r["per_game"][0].get("timed_out")
+        replay = load_replay(out / "game0.json")
+        pose = np.asarray(replay["pose"])  # [T, 6, 3]: blue 0-2, HELIOS 3-5 (defending the goal at +x)
+        depth[lineup] = float(replay["field"]["half_length"] - pose[:, 4:, 0].mean())
+    print(depth)
+    # mean distance of the field players from HELIOS's goal line, m at our scale (one run: 3.32 with the centre
+    # backs, 3.90 with the lineup; 10 s games: 2.67-2.78 and 2.93-3.22 over three runs)
+    assert depth[(1, 7, 11)] > depth[()] + 0.15

@@ -212,3 +212,56 @@ def test_a_bad_ball_box_is_refused_with_the_field():
         cfg = ServerConfig(world="kinematic", game=GameConfig(ball_box=box))
         with pytest.raises(ValueError, match=re.escape(words)):
             Game(cfg.game, make_world(cfg))
+
+
+def _lineup_game(lineup, ball_box=None):
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    game = Game(GameConfig(team_size=3, blue="idle", seed=4, lineup=lineup, ball_box=ball_box),
+                make_world(ServerConfig(world="kinematic")))
+    joined = [game.join("Cli", 18, k == 0) for k in range(3)]
+    return game, joined
+
+
+def test_a_lineup_numbers_the_sim2d_team_and_keeps_its_slots():
+    """``GameConfig.lineup``: the Sim2D team's k-th player gets the k-th number and plays slot k; our team keeps
+    1 to 3; the scenario start places each slot as without the lineup; reconnects take only the lineup's
+    numbers; a bad lineup is refused by name."""
+    from marladona.sim2d.game import GameConfig
+    from marladona.sim2d.server import parse_args
+
+    game, joined = _lineup_game((1, 7, 11))
+    assert [(p.unum, p.slot, p.goalie) for p in joined] == [(1, 3, True), (7, 4, False), (11, 5, False)]
+    assert sorted((p.unum, p.slot) for p in game.players.values() if p.side == "r") == [(1, 0), (2, 1), (3, 2)]
+    assert game.join("Cli", 18, False) == "(error no_more_player_or_goalie_or_illegal_client_version)"
+    game.leave(joined[1])
+    assert game.reconnect("Cli", 2, 18) == "(error reconnect)"  # 2 is not in the lineup
+    back = game.reconnect("Cli", 7, 18)
+    assert (back.unum, back.slot) == (7, 4)
+    # Scenario starts: the same seed places the same slots where the default numbering does.
+    box = SCENARIOS["equal"].ball_box
+    placed = []
+    for lineup in ((1, 7, 11), ()):
+        g, _ = _lineup_game(lineup, ball_box=box)
+        g._scenario_start()
+        placed.append(sorted((p.slot, round(p.b.x, 6), round(p.b.y, 6)) for p in g.players.values()))
+    assert placed[0] == placed[1]
+    for bad in ((1, 2), (1, 1, 2), (0, 2, 3), (1, 2, 12)):
+        with pytest.raises(ValueError, match=r"GameConfig.lineup=.*3 distinct uniform numbers in 1..11"):
+            GameConfig(team_size=3, lineup=bad)
+    assert parse_args(["--lineup", "1", "7", "11"]).server_config().game.lineup == (1, 7, 11)
+    assert parse_args([]).server_config().game.lineup == ()
+
+
+def test_a_served_sim2d_team_hears_its_lineup_numbers():
+    cfg = kinematic_config(team_size=2, lineup=(1, 9))
+    st = ServerThread(cfg).start()
+    clients = [Client(st.port), Client(st.port)]
+    try:
+        replies = [c.init("Red", 18, goalie=(k == 0)) for k, c in enumerate(clients)]
+    finally:
+        for c in clients:
+            c.close()
+        st.stop()
+    assert [r.split()[:3] for r in replies] == [["(init", "l", "1"], ["(init", "l", "9"]]

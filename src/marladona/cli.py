@@ -70,6 +70,10 @@ class EvaluateArgs:
     sim2d_capabilities: Literal["native", "matched"] = "native"
     """Opponent sim2d: its players' movement and kick: 'native' (rcssserver's parameters) or 'matched' (our
     agents' top speed, acceleration and kick speed); recorded in each sim2d cell of results.json."""
+    sim2d_lineup: tuple[int, ...] = ()
+    """Opponent sim2d: the uniform numbers its players get, in the order they connect (team-size distinct numbers
+    in 1-11; none: 1 to the team size). A Sim2D team plays the roles its formation gives these numbers (with
+    helios-base, 1 7 11: the goalie, an offensive half and the centre forward)."""
     play: PlayConfig = dataclasses.field(default_factory=PlayConfig)
     """How the checkpoint plays team sizes other than its trained one: neighbours observed and field size."""
     sim2d_record: bool = False
@@ -169,6 +173,7 @@ def _evaluate(argv: list[str]) -> int:
                                 seed=args.seed, field_level=args.field_level, sim2d_pitch=args.sim2d_pitch,
                                 sim2d_team_cmd=args.sim2d_team_cmd,
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
+                                sim2d_lineup=args.sim2d_lineup,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
                                 play=args.play, progress=progress,
                                 replay_dir=os.path.join(args.out, "replays") if args.record else None,

@@ -43,15 +43,15 @@ def cell(scenario: str, opponent: str, results: GameResults, **extra: Any) -> di
 
 def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int,
                   scenario: Scenario | None = None, capabilities: str = "native",
-                  record_dir: str | None = None) -> tuple[GameResults, dict[str, Any]]:
+                  record_dir: str | None = None, lineup: Sequence[int] = ()) -> tuple[GameResults, dict[str, Any]]:
     """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, in ``scenario``: their
     :class:`GameResults` and the game played (``halves``, ``half_time_s``, ``end_on_goal``; the default of
     :func:`marladona.sim2d.evaluate.run_sim2d_games`, our evaluation game). ``record_dir``: each game's ``.rcg``
-    and replay there."""
+    and replay there. ``lineup``: the Sim2D team's uniform numbers (:class:`marladona.sim2d.game.GameConfig`)."""
     from marladona.sim2d.evaluate import run_sim2d_games
 
     out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed, scenario=scenario,
-                          capabilities=capabilities, record_dir=record_dir)
+                          capabilities=capabilities, record_dir=record_dir, lineup=tuple(lineup))
     return GameResults.from_sim2d(out["per_game"]), out["format"]
 
 
@@ -59,7 +59,8 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                    team_size: int | None = None, games: int = 100, seed: int = 0, field_level: int | None = None,
                    sim2d_pitch: bool = False,
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
-                   sim2d_record_dir: str | None = None, play: PlayConfig = PlayConfig(),
+                   sim2d_record_dir: str | None = None, sim2d_lineup: Sequence[int] = (),
+                   play: PlayConfig = PlayConfig(),
                    goalie_catch: str | None = None, sim2d_kick: str | None = None,
                    replay_dir: str | None = None,
                    progress: Callable[[str], None] | None = None) -> dict[str, Any]:
@@ -67,7 +68,8 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
 
     ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes),
     ``sim2d_capabilities`` the Sim2D team's movement and kick (``native`` or ``matched``), ``sim2d_record_dir``
-    a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``). ``sim2d_pitch``
+    a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``), ``sim2d_lineup``
+    the uniform numbers the Sim2D team's players get (none: 1 to the team size). ``sim2d_pitch``
     plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
     field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
     :data:`marladona.env.params.TEAM_CHOICES`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
@@ -101,8 +103,9 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                     raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
                 record = None if sim2d_record_dir is None else os.path.join(sim2d_record_dir, scen.name)
                 res, game = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed, scen,
-                                          sim2d_capabilities, record)
-                cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities, game=game))
+                                          sim2d_capabilities, record, sim2d_lineup)
+                cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities, game=game,
+                                  lineup=list(sim2d_lineup) or list(range(1, size + 1))))
                 continue
             kw = dict(opponent=opp, games=games, seed=seed, field_level=field_level, team_size=size, scenario=scen,
                       play=play)

@@ -10,7 +10,7 @@ sim2d``).
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
                     connect_wait: int = 300, capabilities: str = "native",
                     scenario: Scenario | str | None = None, record_dir: str | None = None,
-                    record_start: int = 0) -> dict
+                    record_start: int = 0, lineup: tuple[int, ...] = ()) -> dict
 
 For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
 placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
@@ -30,7 +30,8 @@ goal.
 the game's seed, every player (ours and the Sim2D team's) placed as at a training reset
 (:class:`marladona.sim2d.game.GameConfig` ``ball_box``); ``None`` keeps the Sim2D kick-offs. ``record_dir``
 writes each game there as ``game{i}.rcg`` and ``game{i}.json`` (``ServerConfig.record_dir``), numbered from
-``record_start``.
+``record_start``. ``lineup`` gives the Sim2D team's players these uniform numbers in the order they connect
+(:class:`marladona.sim2d.game.GameConfig` ``lineup``; a Sim2D team takes its players' roles from their numbers).
 """
 
 from __future__ import annotations
@@ -123,6 +124,7 @@ def run_sim2d_games(
     scenario: Scenario | str | None = None,
     record_dir: str | None = None,
     record_start: int = 0,
+    lineup: tuple[int, ...] = (),
 ) -> dict:
     """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
     docstring).
@@ -169,6 +171,7 @@ def run_sim2d_games(
             kick_off_wait=kick_off_wait,
             connect_wait=connect_wait,
             ball_box=None if scenario is None else scenario.ball_box,
+            lineup=tuple(lineup),
         )
         cfg = ServerConfig(
             host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc,

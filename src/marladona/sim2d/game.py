@@ -157,6 +157,22 @@ class GameConfig:
     (``EnvParams.spawn_blue``)."""
     spawn_red: tuple[tuple[float, float, float, float], ...] = ()
     """Scenario starts: red's per-slot spawn boxes (normalised, red's team frame); empty: the training's."""
+    lineup: tuple[int, ...] = ()
+    """Uniform numbers a Sim2D team's players get, in the order they connect; the k-th is the team's k-th slot.
+    Empty: 1 to ``team_size``, as rcssserver numbers them. A Sim2D team gives each player the role its number
+    has in the team's formation (helios-base: 1 the goalie, 2-3 centre backs, 4-5 side backs, 6 the defensive
+    half, 7-8 offensive halves, 9-10 side forwards, 11 the centre forward), so in a game of fewer than 11 this
+    picks which of its roles play."""
+
+    def __post_init__(self) -> None:
+        if not self.lineup:
+            return
+        self.lineup = tuple(self.lineup)
+        if (len(self.lineup) != self.team_size or len(set(self.lineup)) != len(self.lineup)
+                or not all(isinstance(u, int) and not isinstance(u, bool) and 1 <= u <= MAX_PLAYERS
+                           for u in self.lineup)):
+            raise ValueError(f"GameConfig.lineup={self.lineup!r}: allowed {self.team_size} distinct uniform "
+                             f"numbers in 1..{MAX_PLAYERS} (team_size={self.team_size}), or none")
 
 
 def _scenario_spawn(config: GameConfig):
@@ -251,9 +267,20 @@ class Game:
     def team_of_side(self, side: str) -> int:
         return BLUE if side == "r" else RED
 
+    def numbers(self, side: str) -> tuple[int, ...]:
+        """The uniform numbers of ``side``'s slots, in slot order: ``GameConfig.lineup`` for a Sim2D team, 1 to
+        the team size for ours."""
+        n = self.config.team_size
+        ours = side == "r" and self.config.blue != "sim2d"
+        return tuple(range(1, n + 1)) if ours or not self.config.lineup else self.config.lineup
+
     def slot_of(self, side: str, unum: int) -> int:
         base = 0 if side == "r" else self.config.team_size
-        return base + unum - 1
+        return base + self.numbers(side).index(unum)
+
+    def index_in_team(self, p: Player) -> int:
+        """``p``'s slot within its team (0 to the team size - 1)."""
+        return p.slot - (0 if p.side == "r" else self.config.team_size)
 
     def external_players(self) -> list[Player]:
         return [p for p in self.players.values() if p.external]
@@ -279,7 +306,7 @@ class Game:
         if len(mates) >= self.config.team_size or (goalie and any(p.goalie for p in mates)):
             return "(error no_more_player_or_goalie_or_illegal_client_version)"
         used = {p.unum for p in mates}
-        unum = next(u for u in range(1, MAX_PLAYERS + 1) if u not in used)
+        unum = next(u for u in self.numbers(side) if u not in used)
         self.teams[side] = team
         p = Player(
             side=side,
@@ -304,7 +331,7 @@ class Game:
         side = next((s for s, n in self.teams.items() if n == team), None)
         if side is None or self.referee.mode == "play_on":
             return "(error reconnect)"
-        if (side, unum) in self.players or not (1 <= unum <= self.config.team_size):
+        if (side, unum) in self.players or unum not in self.numbers(side):
             return "(error reconnect)"
         p = Player(
             side=side,
@@ -908,7 +935,7 @@ class Game:
 
         poses = {}
         for p in sorted(self.players.values(), key=lambda q: (q.side, q.unum)):
-            box = (blue if p.side == "r" else red)[p.unum - 1]
+            box = (blue if p.side == "r" else red)[self.index_in_team(p)]
             x, y = draw(box, SIDE_SIGN[p.side])
             lim = self.ptype.player_size
             p.b.x, p.b.y = max(-hl + lim, min(hl - lim, x)), max(-hw + lim, min(hw - lim, y))

@@ -555,8 +555,8 @@ class Sim2DServer:
                 ref = g.referee
                 self.frames.append((self.world.poses(), self.world.ball()[:2], (ref.score["r"], ref.score["l"]),
                                     ref.mode))
-                for side, unum in g.players:
-                    self._recorded[side] = max(self._recorded[side], unum)
+                for p in g.players.values():
+                    self._recorded[p.side] = max(self._recorded[p.side], g.index_in_team(p) + 1)
             self._send_sensors()
             if g.referee.over:
                 over_cycles += 1
@@ -598,8 +598,8 @@ class Sim2DServer:
 
     def replay(self) -> dict:
         """The recorded cycles as a replay (:mod:`marladona.viz.replay`: world frame, metres, with the play mode
-        of each frame as ``"playmode"``); a side's players are uniform numbers 1 to the highest present in a
-        recorded cycle."""
+        of each frame as ``"playmode"``); a side's players are its slots 1 to the highest present in a recorded
+        cycle (its uniform numbers unless ``GameConfig.lineup`` renumbers a Sim2D team)."""
         from marladona.viz.replay import FORMAT, VERSION
 
         g, w = self.game, self.world
@@ -659,6 +659,11 @@ class ServeArgs:
     """Synch mode: seconds to wait for (done) before stepping anyway."""
     team_size: int = 3
     """Players per team, 1-11."""
+    lineup: tuple[int, ...] = ()
+    """Uniform numbers the Sim2D team's players get, in the order they connect (team-size distinct numbers in
+    1-11; none: 1 to the team size, as rcssserver numbers them). A Sim2D team plays the roles its formation
+    gives these numbers: with helios-base, '--lineup 1 7 11' fields its goalie, an offensive half and its centre
+    forward in place of the goalie and the two centre backs."""
     blue: str = "bot"
     """Who plays blue (side r): 'bot' (the heuristic bot), a checkpoint path (a learned policy), 'idle' (our
     agents stand still) or 'sim2d' (a second Sim2D team connects)."""
@@ -752,6 +757,7 @@ class ServeArgs:
             game_over_wait=self.game_over_wait,
             seed=self.seed,
             ball_box=None if self.scenario == "kick_off" else _scenario_box(self.scenario),
+            lineup=tuple(self.lineup),
         )
         return ServerConfig(
             host=self.host,
