@@ -85,9 +85,12 @@ def test_referee_goal_out_and_restart():
     ref.goal("l")
     assert ref.mode == "goal_l" and ref.score == {"l": 1, "r": 0} and ref.announcements[-1] == "goal_l_1"
     t = ref.time
-    for _ in range(3):
-        ref.end_cycle(True, True, 0)
-    assert ref.mode == "kick_off_r" and ref.time == t  # the clock stood still after the goal
+    ref.end_cycle(True, True, 0)
+    assert ref.time == t + 1  # rcssserver: the cycle the goal came in started in play, and counts
+    ref.end_cycle(True, True, 0)
+    assert ref.mode == "goal_l" and ref.time == t + 1 and ref.stopped == 1  # the clock stands after the goal
+    ref.end_cycle(True, True, 0)
+    assert ref.mode == "kick_off_r" and ref.time == t + 2 and ref.stopped == 0  # the cycle ending the stop counts
     ref.ball_played()
     ref.ball_out("corner_kick", "l")
     assert ref.mode == "corner_kick_l" and ref.set_play_side() == "l"
@@ -111,7 +114,8 @@ def test_referee_end_on_goal_ends_the_game_at_the_first_goal():
     assert ref.announcements[-2:] == ["goal_r_1", "time_up"]
     for _ in range(5):
         ref.end_cycle(True, True, 0)
-    assert ref.over and ref.time == 7 and ref.score == {"l": 0, "r": 1}
+    # the goal's cycle started in play and counts (8); then the clock stands, the stop counted in ``stopped``
+    assert ref.over and ref.time == 8 and ref.stopped == 4 and ref.score == {"l": 0, "r": 1}
     ref.goal("l")  # nothing counts after time over
     assert ref.score == {"l": 0, "r": 1}
     # without it the game goes on after the goal
@@ -122,8 +126,9 @@ def test_referee_end_on_goal_ends_the_game_at_the_first_goal():
     assert not ref.over and ref.mode == "goal_r"
 
 
-def _kinematic_goal_game(**game):
-    """A Sim2D player dribbles into the right goal (kinematic world): goal_l, then kick_off_r (or time_up)."""
+def _kinematic_goal_game(clock: list | None = None, **game):
+    """A Sim2D player dribbles into the right goal (kinematic world): goal_l, then kick_off_r (or time_up).
+    ``clock`` collects, per cycle, the sense_body time and the referee messages heard."""
     with running_server(team_size=1, kick_off_wait=5, goal_wait=3, **game) as st:
         c = Client(st.port)
         c.init("Scorer", 18)
@@ -131,23 +136,41 @@ def _kinematic_goal_game(**game):
         modes = []
         for _ in range(200):
             msgs = c.think("(kick 100 0)")
-            modes += [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            heard = [m.split()[-1].rstrip(")") for m in msgs if " referee " in m]
+            modes += heard
+            if clock is not None:
+                clock += [(int(m.split()[1]), heard) for m in msgs if m.startswith("(sense_body")]
             if "kick_off_r" in modes or "time_up" in modes:
                 break
         c.close()
         return modes
 
 
+def _goal_cycle_clock(clock: list) -> tuple[int, int]:
+    """(time of the last cycle of play, time of the cycle the goal is announced in)."""
+    k = next(i for i, (_, heard) in enumerate(clock) if any(h.startswith("goal_l") for h in heard))
+    return clock[k - 1][0], clock[k][0]
+
+
 def test_goal_is_announced_and_play_restarts():
-    modes = _kinematic_goal_game()
+    clock = []
+    modes = _kinematic_goal_game(clock)
     assert modes[:2] == ["kick_off_l", "play_on"]
     assert modes[-2:] == ["goal_l_1", "kick_off_r"]
+    # rcssserver's clock: the goal's cycle started in play and counts, the wait after it does not, the cycle
+    # that ends the wait does (librcsc warns "updateAfterSense: called twice" at a repeated time in play)
+    last_play, goal = _goal_cycle_clock(clock)
+    assert goal == last_play + 1
+    assert clock[-1][1] == ["kick_off_r"] and clock[-1][0] == goal + 1
 
 
 def test_served_game_with_end_on_goal_is_over_after_the_first_goal():
-    modes = _kinematic_goal_game(halves=1, half_time_s=60.0, end_on_goal=True)
+    clock = []
+    modes = _kinematic_goal_game(clock, halves=1, half_time_s=60.0, end_on_goal=True)
     assert modes[:2] == ["kick_off_l", "play_on"]
     assert modes[-2:] == ["goal_l_1", "time_up"] and "kick_off_r" not in modes
+    last_play, goal = _goal_cycle_clock(clock)
+    assert goal == last_play + 1
 
 
 def test_cli_rejects_bad_values_with_the_range(capsys):

@@ -7,8 +7,9 @@ Modes modelled (the names librcsc understands): ``before_kick_off``, ``kick_off_
 ``time_up``; with ``RefereeConfig.end_on_goal`` also right after the first goal).
 
 The game clock (``time``, in cycles) stands still in before_kick_off, after a goal and in time_over, as in
-rcssserver; ``stopped`` counts the cycles spent in such a stop. The first half kicks off left, the
-second right.
+rcssserver; ``stopped`` counts the cycles spent in such a stop. As in rcssserver (``Stadium::step``), the mode a
+cycle starts in decides: a cycle that starts in play advances the clock even when a goal stops play in it, and
+the cycle that ends the stop after a goal advances it too. The first half kicks off left, the second right.
 """
 
 from __future__ import annotations
@@ -62,6 +63,8 @@ class Referee:
         self.announcements: list[str] = []
         """Referee messages of the current cycle, in order (sent as ``(hear T referee MSG)``)."""
         self.first_kick_off = "l"
+        self.cycle_start_mode = self.mode
+        """The mode the current cycle started in (what :meth:`end_cycle` clocks it by)."""
 
     # ---- queries ------------------------------------------------------------------------------------------
     @property
@@ -133,10 +136,16 @@ class Referee:
     # ---- clock --------------------------------------------------------------------------------------------
     def end_cycle(self, teams_ready: bool, any_connected: bool, since_first_connect: int) -> None:
         """Advance the clock and the timed transitions after one simulation step."""
+        self._clock(self.cycle_start_mode, teams_ready, any_connected, since_first_connect)
+        self.cycle_start_mode = self.mode
+
+    def _clock(self, start: str, teams_ready: bool, any_connected: bool, since_first_connect: int) -> None:
         c = self.config
         self.mode_cycles += 1
-        if self.mode == "before_kick_off":
+        if start == "before_kick_off":
             self.stopped += 1
+            if self.mode != "before_kick_off":
+                return
             if teams_ready:
                 self.wait_cycles += 1
             if (teams_ready and self.wait_cycles >= c.kick_off_wait) or (
@@ -145,18 +154,23 @@ class Referee:
                 self.wait_cycles = 0
                 self.kick_off()
             return
-        if self.mode in ("goal_l", "goal_r"):
+        if start in ("goal_l", "goal_r"):
             self.stopped += 1
-            if self.mode_cycles >= c.goal_wait:
+            if self.mode == start and self.mode_cycles >= c.goal_wait:
                 conceding = other(self.mode[-1])
                 self.mode = "before_kick_off"
                 self.kick_off(conceding)
+            if self.mode != start:  # rcssserver: the cycle that ends the stop advances the clock
+                self.time += 1
+                self.stopped = 0
             return
-        if self.mode == "time_over":
+        if start == "time_over":
             self.stopped += 1
             return
-        self.time += 1
+        self.time += 1  # a cycle that started in play, even if a goal stopped it
         self.stopped = 0
+        if self.dead:
+            return
         if (
             self.set_play_side() is not None
             and not self.mode.startswith("kick_off")
