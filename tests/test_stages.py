@@ -61,6 +61,20 @@ def test_a_stage_ends_after_max_iterations_without_its_trigger():
     assert _feed(config, [(0, 0)] * 7) == [0] * 5 + [1] * 2
     # 0 waits forever.
     assert _feed(dataclasses.replace(config, max_iterations=0), [(0, 10)] * 40) == [0] * 40
+    # The reason is reported: the limit, not the trigger, and nothing in the last stage.
+    step = jax.jit(lambda st, w, g: curriculum.advance_with_reason(st, w, g, config))
+    state, reasons = curriculum.init_stage_state(config), []
+    for wins, games in [(0, 10)] * 6 + [(10, 10)] * 4 + [(0, 10)] * 8:
+        state, by_limit = step(state, jnp.float32(wins), jnp.float32(games))
+        reasons.append((int(state.stage), bool(by_limit)))
+    assert [r for r in reasons if r[1]] == [(1, True)]  # stage 0 by the limit; stage 1 by the trigger
+    assert reasons[5] == (1, True) and reasons[9] == (2, False) and reasons[-1] == (2, False)
+    from marladona.train.runner import trigger_events
+
+    line, = trigger_events(7, {"curriculum/stage": 1.0}, {"curriculum/stage": 0.0, "curriculum/stage_limit": 1.0})
+    assert line.startswith("iteration 7: curriculum stage 1 begins (the stage limit")
+    line, = trigger_events(7, {"curriculum/stage": 1.0}, {"curriculum/stage": 0.0, "curriculum/stage_limit": 0.0})
+    assert line == "iteration 7: curriculum stage 1 begins"
     for bad, match in ((3, r"max_iterations=3 must be 0 \(no limit\) or at least 4.*min_iterations=4"),
                        (-1, r"StageConfig.max_iterations=-1")):
         with pytest.raises(ValueError, match=match):

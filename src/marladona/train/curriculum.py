@@ -85,6 +85,12 @@ def advance(state: StageState, wins: jax.Array, games: jax.Array, config: StageC
     a full window of this stage's iterations, at least ``min_iterations`` of them, a win rate of at least
     ``trigger_win_rate``, and a stage left to move to; or ``max_iterations`` (when not 0) of this stage played
     without it, and a stage left. A new stage starts with an empty window."""
+    return advance_with_reason(state, wins, games, config)[0]
+
+
+def advance_with_reason(state: StageState, wins: jax.Array, games: jax.Array,
+                        config: StageConfig) -> tuple[StageState, jax.Array]:
+    """:func:`advance`, and a bool scalar: the run moved on by the stage limit, without the trigger."""
     slot = state.iterations % config.window
     recorded = StageState(stage=state.stage, iterations=state.iterations + 1,
                           wins=state.wins.at[slot].set(wins.astype(jnp.float32)),
@@ -92,7 +98,9 @@ def advance(state: StageState, wins: jax.Array, games: jax.Array, config: StageC
     won = ((recorded.iterations >= max(config.window, config.min_iterations))
            & (window_win_rate(recorded) >= config.trigger_win_rate))
     timed_out = (recorded.iterations >= config.max_iterations) if config.max_iterations else False
-    fire = (won | timed_out) & (recorded.stage < config.num_stages)
+    left = recorded.stage < config.num_stages
+    fire = (won | timed_out) & left
     fresh = init_stage_state(config)
-    return jax.tree.map(lambda new, cont: jnp.where(fire, new, cont),
-                        fresh.replace(stage=recorded.stage + 1), recorded)
+    moved = jax.tree.map(lambda new, cont: jnp.where(fire, new, cont), fresh.replace(stage=recorded.stage + 1),
+                         recorded)
+    return moved, jnp.asarray(timed_out & ~won & left)

@@ -289,7 +289,9 @@ def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str
     if scalars.get("selfplay/dense_removed_now", 0.0) >= 1.0:
         events.append(f"iteration {iteration}: dense rewards removed for the rest of the run")
     if previous is not None and scalars["curriculum/stage"] != previous["curriculum/stage"]:
-        events.append(f"iteration {iteration}: curriculum stage {scalars['curriculum/stage']:.0f} begins")
+        why = (" (the stage limit, StageConfig.max_iterations, ended the last stage without its trigger)"
+               if previous.get("curriculum/stage_limit", 0.0) >= 1.0 else "")
+        events.append(f"iteration {iteration}: curriculum stage {scalars['curriculum/stage']:.0f} begins{why}")
     return events
 
 

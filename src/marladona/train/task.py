@@ -199,8 +199,9 @@ class SoccerTask:
         metrics = curriculum_metrics(env_state, env_params)
         metrics["curriculum/stage"] = state.stage.stage.astype(jnp.float32)
         metrics["curriculum/static_share"] = jnp.asarray(self.static_share_of(state), jnp.float32)
-        stage = curriculum.advance(state.stage, stats["wins"], stats["games"], self.stages)
+        stage, by_limit = curriculum.advance_with_reason(state.stage, stats["wins"], stats["games"], self.stages)
         metrics["curriculum/stage_win_rate"] = curriculum.window_win_rate(stage)
+        metrics["curriculum/stage_limit"] = by_limit.astype(jnp.float32)
         sp = state.selfplay
         if self.tracking:
             cfg = self.selfplay
