@@ -45,7 +45,7 @@ def test_merge_applies_the_mutable_fields_and_refuses_the_others(run):
     for change, name in (({"seed": 0}, "seed=0"), ({"devices": 0}, "devices=0"),
                          ({"run_dir": "elsewhere"}, "run_dir='elsewhere'"),
                          ({"stages": StageConfig(team_size_min=(2,), team_size_max=(2,), dense_scale=(1.0,),
-                                                 static_share=())}, "stages.team_size_min=(2,)")):
+                                                 static_share=(), max_iterations=0)}, "stages.team_size_min=(2,)")):
         refused = re.escape(f"TrainConfig.{name} differs from the run's") + f".*; {ALLOWED}"
         with pytest.raises(ValueError, match=refused):
             merge_resume_config(saved, dataclasses.replace(saved, resume=run, **change))
