@@ -118,10 +118,12 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= a.team_size <= 11:
         ap.error(f"--team-size={a.team_size} is out of range; allowed 1..11")
     lineup = tuple(a.lineup or ())
-    if lineup and (len(lineup) != a.team_size or len(set(lineup)) != len(lineup)
-                   or not all(1 <= u <= 11 for u in lineup)):
-        ap.error(f"--lineup={' '.join(map(str, lineup))}: allowed {a.team_size} distinct uniform numbers in "
-                 "1..11 (one per player of --team-size)")
+    from marladona.sim2d.game import GameConfig
+
+    try:
+        GameConfig(team_size=a.team_size, lineup=lineup)  # the server's own check of the numbers
+    except ValueError as e:
+        ap.error(f"--lineup: {e}")
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
     if not modes or any(m not in MODES for m in modes):
         ap.error(f"--modes={a.modes!r}: allowed a list of {', '.join(MODES)}")
