@@ -15,10 +15,11 @@ Prints one line per game, then a table per mode and scenario (W / D / L in %, ba
 goals, where the ball was in play, HELIOS's goalie catches, both teams' spread), then a final JSON line
 ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for",
 "goals_against", "opponent_catches", "ball_thirds", "spread", ..., "scenarios": {"offensive": {...}, ...}},
-"matched": {...}}, ...}``: W / D / L, ownership and ``ball_thirds`` in %, from blue's point of view;
-``ball_thirds`` is the share of the play cycles with the ball in our third, the middle third and HELIOS's third
-of the pitch; ``spread`` is, for us and for HELIOS, the mean distance from a player to its nearest teammate over
-the play cycles, in metres at our scale.
+"matched": {...}}, "goal_width", ...}``: W / D / L, ownership and ``ball_thirds`` in %, from blue's point of
+view; ``goal_width`` is the goal played, in Sim2D metres (``--goal-width``); ``ball_thirds`` is the share of the
+play cycles with the ball in our third, the middle third and HELIOS's third of the pitch; ``spread`` is, for us
+and for HELIOS, the mean distance from a player to its nearest teammate over the play cycles, in metres at our
+scale.
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -104,6 +105,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lineup", type=int, nargs="+", default=None, metavar="UNUM",
                     help="HELIOS's uniform numbers, one per player (default 1 to the team size: its goalie and "
                          "centre backs in 3v3); HELIOS plays the roles its formation gives them, e.g. 1 7 11")
+    ap.add_argument("--goal-width", type=float, default=None, metavar="SIM2D_M",
+                    help="goal width in Sim2D metres, advertised to HELIOS and simulated (default rcssserver's "
+                         "14.02: 0.74 m of ours; 18.24 is our full field's 0.96 m goal, the goal the team meets "
+                         "the bot on)")
     ap.add_argument("--seed", type=int, default=0, help="seed of game 0 of each scenario (default 0)")
     ap.add_argument("--helios-dir", default=None, help="helios-base directory (default: $MARLADONA_HELIOS_DIR)")
     ap.add_argument("--game-timeout", type=float, default=600.0, help="wall seconds per game at most")
@@ -118,7 +123,14 @@ def main(argv: list[str] | None = None) -> int:
     if not 1 <= a.team_size <= 11:
         ap.error(f"--team-size={a.team_size} is out of range; allowed 1..11")
     lineup = tuple(a.lineup or ())
+    from marladona.sim2d.bridge import GOAL_WIDTH, Scales
     from marladona.sim2d.game import GameConfig
+
+    goal_width = GOAL_WIDTH if a.goal_width is None else a.goal_width
+    try:
+        Scales(goal_width=goal_width)  # the server's own check of the width
+    except ValueError as e:
+        ap.error(f"--goal-width: {e}")
 
     try:
         GameConfig(team_size=a.team_size, lineup=lineup)  # the server's own check of the numbers
@@ -151,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = run_sim2d_games(cmd, 1, blue=a.checkpoint, team_size=a.team_size, half_time_s=a.half_time,
                                     halves=a.halves, end_on_goal=a.end_on_goal, seed=a.seed + i,
                                     game_timeout_s=a.game_timeout, capabilities=mode, scenario=scen,
-                                    record_dir=record, record_start=i, lineup=lineup)
+                                    record_dir=record, record_start=i, lineup=lineup,
+                                    goal_width=goal_width)
                 g, game = r["per_game"][0], r["format"]
                 per[mode][scen.name].append(g)
                 done += 1
@@ -163,6 +176,7 @@ def main(argv: list[str] | None = None) -> int:
            **game,
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
     what = f"{game['halves']} x {game['half_time_s']:g} s" + (", the first goal ends it" if game["end_on_goal"] else "")
+    what += f", goal {game['goal_width']:g} m (Sim2D; {game['goal_width'] / Scales().length:.2f} m of ours)"
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, games of {what}; "
           "W / D / L and ownership in % (ours / HELIOS), goals per game, the share of play with the ball in our "
           "third / the middle / HELIOS's third (%), HELIOS goalie catches per game, spread (mean distance to the "

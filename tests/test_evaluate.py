@@ -260,26 +260,56 @@ def test_evaluate_on_the_sim2d_pitch_plays_its_narrower_goal(monkeypatch, capsys
     assert "sim2d_pitch and field_level=3 exclude each other" in " ".join(capsys.readouterr().err.split())
 
 
-def test_evaluate_passes_the_sim2d_lineup_and_records_it(monkeypatch, capsys):
-    """``--sim2d-lineup`` reaches the Sim2D games and each sim2d cell records the numbers played (the default:
-    1 to the team size)."""
+def _fake_sim2d_games(monkeypatch, seen: list, key: str) -> None:
+    """``run_sim2d_games`` replaced by one that returns a won game per call without playing; ``seen`` collects
+    each call's argument ``key``."""
     import marladona.sim2d.evaluate as sim2d_evaluate
-    from marladona.cli import main
 
     summary = {"blue": {"goals": 1, "ownership": 0.5, "passes": 0, "ownership_losses": 0, "catches": 0},
                "red": {"goals": 0, "ownership": 0.2, "passes": 0, "ownership_losses": 0, "catches": 0},
                "duration_s": 3.0}
-    seen = []
 
     def fake(team_cmd, games, **kw):
-        seen.append(kw["lineup"])
-        return {"per_game": [summary] * games, "format": {"halves": 1, "half_time_s": 30.0, "end_on_goal": True}}
+        seen.append(kw[key])
+        return {"per_game": [summary] * games, "format": {"halves": 1, "half_time_s": 30.0, "end_on_goal": True,
+                                                          "goal_width": kw.get("goal_width", 14.02)}}
 
     monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", fake)
-    base = ["evaluate", "--checkpoint", "pretrained/3v3", "--games", "2", "--json", "--opponents", "sim2d",
-            "--scenarios", "equal", "--sim2d-team-cmd", "true"]
+
+
+SIM2D_EVALUATE = ["evaluate", "--checkpoint", "pretrained/3v3", "--games", "2", "--json", "--scenarios", "equal",
+                  "--sim2d-team-cmd", "true"]
+
+
+def test_evaluate_passes_the_sim2d_lineup_and_records_it(monkeypatch, capsys):
+    """``--sim2d-lineup`` reaches the Sim2D games and each sim2d cell records the numbers played (the default:
+    1 to the team size)."""
+    from marladona.cli import main
+
+    seen = []
+    _fake_sim2d_games(monkeypatch, seen, "lineup")
     for extra, want in (([], [1, 2, 3]), (["--sim2d-lineup", "1", "7", "11"], [1, 7, 11])):
-        assert main(base + extra) == 0
+        assert main(SIM2D_EVALUATE + ["--opponents", "sim2d"] + extra) == 0
         line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert line["win"] == 2 and [c["lineup"] for c in line["cells"]] == [want]
     assert seen == [(), (1, 7, 11)]
+
+
+def test_evaluate_passes_the_goal_width_to_the_sim2d_games_and_the_sim2d_pitch(monkeypatch, capsys):
+    """``--sim2d-goal-width`` (Sim2D metres) reaches the Sim2D games, is recorded, and with ``--sim2d-pitch`` is
+    the goal of the games against our adversaries too."""
+    import marladona.evaluate.report as report_mod
+    from marladona.cli import main
+
+    widths, goals = [], []
+    _fake_sim2d_games(monkeypatch, widths, "goal_width")
+    real = report_mod.play_games
+    monkeypatch.setattr(report_mod, "play_games",
+                        lambda p, c, **k: goals.append(c.env_params.goal_widths[-1]) or real(p, c, **k))
+    for extra, want in (([], 14.02), (["--sim2d-goal-width", "18.24"], 18.24)):
+        assert main(SIM2D_EVALUATE + ["--opponents", "sim2d,bot", "--sim2d-pitch"] + extra) == 0
+        line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+        assert line["sim2d_goal_width"] == want
+        assert [c["game"]["goal_width"] for c in line["cells"] if c["opponent"] == "sim2d"] == [want]
+    assert widths == [14.02, 18.24]
+    assert goals == [pytest.approx(14.02 / 19), pytest.approx(18.24 / 19)]

@@ -14,7 +14,8 @@ from typing import Annotated, Literal
 
 import tyro
 
-from marladona.config import PlayConfig
+from marladona.config import PlayConfig, check_range
+from marladona.sim2d.bridge import GOAL_WIDTH, MIN_GOAL_WIDTH, PITCH_WIDTH
 
 USAGE = """usage: marladona <command> [options]
 
@@ -74,6 +75,10 @@ class EvaluateArgs:
     """Opponent sim2d: the uniform numbers its players get, in the order they connect (team-size distinct numbers
     in 1-11; none: 1 to the team size). A Sim2D team plays the roles its formation gives these numbers (with
     helios-base, 1 7 11: the goalie, an offensive half and the centre forward)."""
+    sim2d_goal_width: float = GOAL_WIDTH
+    """Opponent sim2d: the goal in Sim2D metres, advertised to the team and simulated (rcssserver's 14.02 m, 0.74 m
+    of ours; 18.24 is our full field's 0.96 m goal); with --sim2d-pitch the games against our adversaries use it
+    too. Recorded in each sim2d cell's game."""
     play: PlayConfig = dataclasses.field(default_factory=PlayConfig)
     """How the checkpoint plays team sizes other than its trained one: neighbours observed and field size."""
     sim2d_record: bool = False
@@ -95,6 +100,7 @@ class EvaluateArgs:
             raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
         if "sim2d" in [o.strip() for o in self.opponents.split(",")] and not self.sim2d_team_cmd.strip():
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
+        check_range("EvaluateArgs.sim2d_goal_width", self.sim2d_goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
         if self.sim2d_pitch and self.field_level is not None:
             raise ValueError(f"EvaluateArgs.sim2d_pitch and field_level={self.field_level} exclude each other: "
                              f"the Sim2D pitch is a field level of its own")
@@ -173,7 +179,7 @@ def _evaluate(argv: list[str]) -> int:
                                 seed=args.seed, field_level=args.field_level, sim2d_pitch=args.sim2d_pitch,
                                 sim2d_team_cmd=args.sim2d_team_cmd,
                                 sim2d_games=args.sim2d_games, sim2d_capabilities=args.sim2d_capabilities,
-                                sim2d_lineup=args.sim2d_lineup,
+                                sim2d_lineup=args.sim2d_lineup, sim2d_goal_width=args.sim2d_goal_width,
                                 sim2d_record_dir=os.path.join(args.out, "sim2d") if args.sim2d_record else None,
                                 play=args.play, progress=progress,
                                 replay_dir=os.path.join(args.out, "replays") if args.record else None,
@@ -186,6 +192,7 @@ def _evaluate(argv: list[str]) -> int:
         line = {k: sum(c[k] for c in cells) for k in ("games", "win", "draw", "loss", "goals_for", "goals_against")}
         line.update(win_rate=line["win"] / line["games"], team_size=report["team_size"], seed=report["seed"],
                     field_level=report["field_level"], sim2d_pitch=report["sim2d_pitch"],
+                    sim2d_goal_width=report["sim2d_goal_width"],
                     goalie_catch=report["goalie_catch"], sim2d_kick=report["sim2d_kick"], play=report["play"],
                     cells=cells)
         print(json.dumps(line))

@@ -22,6 +22,7 @@ from marladona.env.params import TEAM_CHOICES
 from marladona.evaluate.games import Opponent, play_games, record_games
 from marladona.evaluate.metrics import Estimate, GameResults, outcome_counts, summarize
 from marladona.evaluate.scenarios import PlayConfig, Scenario
+from marladona.sim2d.bridge import GOAL_WIDTH
 
 FIGURE_ROWS = (
     ("win", "Win (%)", 100.0), ("draw", "Draw (%)", 100.0), ("loss", "Loss (%)", 100.0),
@@ -43,15 +44,18 @@ def cell(scenario: str, opponent: str, results: GameResults, **extra: Any) -> di
 
 def sim2d_results(checkpoint: str, team_cmd: str, games: int, team_size: int, seed: int,
                   scenario: Scenario | None = None, capabilities: str = "native",
-                  record_dir: str | None = None, lineup: Sequence[int] = ()) -> tuple[GameResults, dict[str, Any]]:
+                  record_dir: str | None = None, lineup: Sequence[int] = (),
+                  goal_width: float = GOAL_WIDTH) -> tuple[GameResults, dict[str, Any]]:
     """Sim2D games of ``checkpoint`` against the team ``team_cmd`` starts, in ``scenario``: their
-    :class:`GameResults` and the game played (``halves``, ``half_time_s``, ``end_on_goal``; the default of
-    :func:`marladona.sim2d.evaluate.run_sim2d_games`, our evaluation game). ``record_dir``: each game's ``.rcg``
-    and replay there. ``lineup``: the Sim2D team's uniform numbers (:class:`marladona.sim2d.game.GameConfig`)."""
+    :class:`GameResults` and the game played (``halves``, ``half_time_s``, ``end_on_goal``, ``goal_width``; the
+    default of :func:`marladona.sim2d.evaluate.run_sim2d_games`, our evaluation game). ``record_dir``: each game's
+    ``.rcg`` and replay there. ``lineup``: the Sim2D team's uniform numbers (:class:`marladona.sim2d.game.GameConfig`).
+    ``goal_width``: the goal in Sim2D metres."""
     from marladona.sim2d.evaluate import run_sim2d_games
 
     out = run_sim2d_games(team_cmd, games, blue=checkpoint, team_size=team_size, seed=seed, scenario=scenario,
-                          capabilities=capabilities, record_dir=record_dir, lineup=tuple(lineup))
+                          capabilities=capabilities, record_dir=record_dir, lineup=tuple(lineup),
+                          goal_width=goal_width)
     return GameResults.from_sim2d(out["per_game"]), out["format"]
 
 
@@ -60,6 +64,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                    sim2d_pitch: bool = False,
                    sim2d_team_cmd: str = "", sim2d_games: int | None = None, sim2d_capabilities: str = "native",
                    sim2d_record_dir: str | None = None, sim2d_lineup: Sequence[int] = (),
+                   sim2d_goal_width: float = GOAL_WIDTH,
                    play: PlayConfig = PlayConfig(),
                    goalie_catch: str | None = None, sim2d_kick: str | None = None,
                    replay_dir: str | None = None,
@@ -69,8 +74,9 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     ``sim2d_games`` (default ``games``) sets the number of Sim2D games (they run in real processes),
     ``sim2d_capabilities`` the Sim2D team's movement and kick (``native`` or ``matched``), ``sim2d_record_dir``
     a directory for their ``.rcg`` logs and replays (``SCENARIO/game{i}.rcg``, ``.json``), ``sim2d_lineup``
-    the uniform numbers the Sim2D team's players get (none: 1 to the team size). ``sim2d_pitch``
-    plays the other games on the Sim2D pitch's length and goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
+    the uniform numbers the Sim2D team's players get (none: 1 to the team size), ``sim2d_goal_width`` the
+    goal of the Sim2D games in Sim2D metres (rcssserver's 14.02 by default). ``sim2d_pitch``
+    plays the other games on the Sim2D pitch's length and that goal (:meth:`marladona.sim2d.bridge.Scales.field`), a
     field level above the checkpoint's, instead of ``field_level``. ``goalie_catch`` (a key of
     :data:`marladona.env.params.TEAM_CHOICES`; default the checkpoint's ``EnvParams.goalie_catch``) sets which
     goalies catch in those games, ``sim2d_kick`` (a key of the same table; default the checkpoint's) whose agents
@@ -84,7 +90,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
     if sim2d_pitch:
         if field_level is not None:
             raise ValueError(f"sim2d_pitch and field_level={field_level} exclude each other")
-        length, _, goal = Scales().field()
+        length, _, goal = Scales(goal_width=sim2d_goal_width).field()
         config = dataclasses.replace(config, env_params=config.env_params.with_top_level(length, goal))
     for name, value in (("goalie_catch", goalie_catch), ("sim2d_kick", sim2d_kick)):
         if value is None:
@@ -103,7 +109,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
                     raise ValueError("opponents include sim2d but sim2d_team_cmd is empty")
                 record = None if sim2d_record_dir is None else os.path.join(sim2d_record_dir, scen.name)
                 res, game = sim2d_results(checkpoint, sim2d_team_cmd, sim2d_games or games, size, seed, scen,
-                                          sim2d_capabilities, record, sim2d_lineup)
+                                          sim2d_capabilities, record, sim2d_lineup, sim2d_goal_width)
                 cells.append(cell(scen.name, opp.name, res, capabilities=sim2d_capabilities, game=game,
                                   lineup=list(sim2d_lineup) or list(range(1, size + 1))))
                 continue
@@ -121,6 +127,7 @@ def run_evaluation(checkpoint: str, scenarios: Sequence[Scenario], opponents: Se
         "sim2d_games": (sim2d_games or games) if any(o.kind == "sim2d" for o in opponents) else 0,
         "sim2d_capabilities": sim2d_capabilities if any(o.kind == "sim2d" for o in opponents) else None,
         "field_level": field_level, "sim2d_pitch": sim2d_pitch,
+        "sim2d_goal_width": sim2d_goal_width if sim2d_pitch or any(o.kind == "sim2d" for o in opponents) else None,
         "goalie_catch": list(config.env_params.goalie_catch), "sim2d_kick": list(config.env_params.sim2d_kick),
         "scenarios": [s.name for s in scenarios],
         "scenario_ball_boxes": {s.name: list(s.ball_box) for s in scenarios},

@@ -47,6 +47,8 @@ SIM2D_TIME_SCALE = 0.1
 PITCH_LENGTH = 105.0
 PITCH_WIDTH = 68.0
 GOAL_WIDTH = 14.02
+MIN_GOAL_WIDTH = 2.0
+"""Narrowest goal a server may be told to play (``Scales.goal_width``, Sim2D metres)."""
 GOAL_DEPTH = 2.44
 PENALTY_AREA_LENGTH = 16.5
 PENALTY_AREA_WIDTH = 40.32
@@ -124,6 +126,17 @@ class Scales:
     """Sim2D metres per metre of our field."""
     cycle_s: float = SIM2D_TIME_SCALE
     """Seconds of our game per Sim2D cycle."""
+    goal_width: float = GOAL_WIDTH
+    """Sim2D metres between the goal posts' centres: rcssserver's ``goal_width`` (14.02 m, 0.74 m of ours at
+    the default scale), advertised in ``server_param`` and simulated. The flags stay where librcsc's
+    landmark table has them, which it builds with the default width before ``server_param`` arrives."""
+
+    def __post_init__(self) -> None:
+        from marladona.config import check_range
+
+        check_range("Scales.length", self.length, 1.0, 1000.0)
+        check_range("Scales.cycle_s", self.cycle_s, 0.01, 1.0)
+        check_range("Scales.goal_width", self.goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
 
     def pos_to_ours(self, x: float, y: float) -> tuple[float, float]:
         return -x / self.length, -y / self.length
@@ -144,8 +157,8 @@ class Scales:
     def field(self) -> tuple[float, float, float]:
         """The Sim2D pitch in our metres: ``(length, width, goal width)`` (goal width between the post
         centres), each Sim2D length divided by :attr:`length` (105 x 68 m, goal 14.02 m: 5.53 x 3.58 m, goal
-        0.74 m at the default scale)."""
-        return PITCH_LENGTH / self.length, PITCH_WIDTH / self.length, GOAL_WIDTH / self.length
+        0.74 m at the default scale; the goal is :attr:`goal_width`)."""
+        return PITCH_LENGTH / self.length, PITCH_WIDTH / self.length, self.goal_width / self.length
 
     def yaw_to_ours(self, deg: float) -> float:
         """Sim2D direction (degrees) -> our yaw (radians, (-pi, pi])."""

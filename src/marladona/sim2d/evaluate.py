@@ -10,7 +10,8 @@ sim2d``).
                     log_dir: str | None = None, world: str = "env", kick_off_wait: int = 20,
                     connect_wait: int = 300, capabilities: str = "native",
                     scenario: Scenario | str | None = None, record_dir: str | None = None,
-                    record_start: int = 0, lineup: tuple[int, ...] = ()) -> dict
+                    record_start: int = 0, lineup: tuple[int, ...] = (),
+                    goal_width: float = 14.02) -> dict
 
 For each game a fresh server is started on free ports, then ``team_cmd`` is run through the shell with these
 placeholders filled in: ``{host}``, ``{port}`` (players), ``{coach_port}`` (online coach) and ``{team_size}``,
@@ -32,6 +33,7 @@ the game's seed, every player (ours and the Sim2D team's) placed as at a trainin
 writes each game there as ``game{i}.rcg`` and ``game{i}.json`` (``ServerConfig.record_dir``), numbered from
 ``record_start``. ``lineup`` gives the Sim2D team's players these uniform numbers in the order they connect
 (:class:`marladona.sim2d.game.GameConfig` ``lineup``; a Sim2D team takes its players' roles from their numbers).
+``goal_width`` is the goal in Sim2D metres (``serve-sim2d --goal-width``; 18.24 is our full field's 0.96 m goal).
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ import subprocess
 import tempfile
 from typing import TYPE_CHECKING
 
-from marladona.sim2d.bridge import CAPABILITIES
+from marladona.config import check_range
+from marladona.sim2d.bridge import CAPABILITIES, GOAL_WIDTH, MIN_GOAL_WIDTH, PITCH_WIDTH
 from marladona.sim2d.game import GameConfig
 from marladona.sim2d.server import ServerConfig, Sim2DServer
 
@@ -125,6 +128,7 @@ def run_sim2d_games(
     record_dir: str | None = None,
     record_start: int = 0,
     lineup: tuple[int, ...] = (),
+    goal_width: float = GOAL_WIDTH,
 ) -> dict:
     """Play ``games`` games of ``blue`` against the Sim2D team started by ``team_cmd`` (see the module
     docstring).
@@ -133,7 +137,7 @@ def run_sim2d_games(
     "passes", "ownership_losses", "duration_s", "cycles_per_s", "client_warnings", "client_lost_kicks",
     "format", "per_game": [...]}`` with per-game averages for the metrics, all from blue's point of view, counted
     by :class:`marladona.evaluate.metrics.GameResults` (``GameResults.from_sim2d(result["per_game"])``);
-    ``format`` is the game played: ``{"halves", "half_time_s", "end_on_goal"}``.
+    ``format`` is the game played: ``{"halves", "half_time_s", "end_on_goal", "goal_width"}``.
     """
     if games < 1:
         raise ValueError(f"games={games} is out of range; allowed >= 1")
@@ -147,6 +151,7 @@ def run_sim2d_games(
         raise ValueError(f"record_start={record_start} is out of range; allowed >= 0")
     if capabilities not in CAPABILITIES:
         raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
+    check_range("goal_width", goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
     if not team_cmd.strip():
         raise ValueError("team_cmd is empty; give the command that starts the Sim2D team")
     if isinstance(scenario, str):
@@ -175,7 +180,7 @@ def run_sim2d_games(
         )
         cfg = ServerConfig(
             host=host, port=0, coach_port=0, synch=synch, world=world, capabilities=capabilities, game=gc,
-            record_dir=record_dir, record_name=f"game{record_start + i}",
+            goal_width=goal_width, record_dir=record_dir, record_name=f"game{record_start + i}",
         )
         per_game.append(
             asyncio.run(_play_one(cfg, team_cmd, os.path.join(log_dir, f"game{i}.log"), game_timeout_s))

@@ -1074,10 +1074,11 @@ class Game:
             "ball_out": self.stats["ball_out"],
             "duration_cycles": ref.time,
             "duration_s": ref.time * self.world.scales.cycle_s,
-            # the game played: halves of this many seconds, ended by the first goal or not
+            # the game played: halves of this many seconds, ended by the first goal or not, on this goal
+            # (Sim2D metres between the posts)
             "format": {"halves": ref.config.halves,
                        "half_time_s": round(ref.config.half_time_cycles * self.world.scales.cycle_s, 6),
-                       "end_on_goal": ref.config.end_on_goal},
+                       "end_on_goal": ref.config.end_on_goal, "goal_width": self.world.scales.goal_width},
             "play_cycles": self.stats["play_cycles"],
             "ball_thirds": [c / tot for c in self.stats["ball_thirds"]],
             # per team (blue, red): mean distance (m) of a player to its nearest teammate over the play cycles

@@ -2,8 +2,9 @@
 
 The key sets are rcssserver 19's (v18 clients get the same minus the four v19 noise rates). Values are the
 Sim2D defaults except where our world differs: every value a client can use to predict motion, kicks or the
-rules is the one this server really simulates (see :func:`server_params`). The field geometry (105 x 68 m,
-goal 14.02 m) is not sent in Sim2D; our field is that geometry divided by the length scale.
+rules is the one this server really simulates (see :func:`server_params`). The pitch (105 x 68 m) is not sent
+in Sim2D, the goal is (``goal_width``: 14.02 m unless ``Scales.goal_width`` says otherwise); our field is that
+geometry divided by the length scale.
 """
 
 from __future__ import annotations

@@ -24,7 +24,9 @@ MAX_OBSERVATION = 125.096
 
 
 def _landmarks() -> list[tuple[str, float, float]]:
-    """The 55 landmarks (53 flags and 2 goals) in rcssserver's order, with their global positions."""
+    """The 55 landmarks (53 flags and 2 goals) in rcssserver's order, with their global positions. The goal
+    flags stay at the default goal width whatever ``Scales.goal_width`` says: librcsc builds its landmark
+    table with the default before ``server_param`` arrives, and localises from it."""
     hl, hw = PITCH_LENGTH / 2, PITCH_WIDTH / 2
     gw = GOAL_WIDTH / 2
     px, pw = hl - 16.5, 40.32 / 2

@@ -66,6 +66,9 @@ class ServerConfig:
     capabilities: str = "native"
     """``native`` or ``matched``: the Sim2D players' movement and kick parameters (see
     :func:`bridge.matched_capabilities`)."""
+    goal_width: float = bridge.GOAL_WIDTH
+    """Sim2D metres between the goal posts (``Scales.goal_width``): advertised as ``goal_width`` and
+    simulated; rcssserver's 14.02 by default."""
     verbose: bool = False
     record_dir: str | None = None
     """Write the game to this directory when it is over: an rcssserver game log ``RECORD_NAME.rcg``
@@ -78,7 +81,7 @@ class ServerConfig:
 
 def make_world(cfg: ServerConfig) -> World:
     """The world of a game: our environment (``cfg.world == "env"``) or the kinematic test world."""
-    scales = bridge.Scales(cfg.length_scale, cfg.time_scale)
+    scales = bridge.Scales(cfg.length_scale, cfg.time_scale, cfg.goal_width)
     g = cfg.game
     if cfg.world == "env":
         from marladona.sim2d.envworld import EnvWorld
@@ -264,6 +267,7 @@ class Sim2DServer:
             simulator_step=round(self.config.step_s * 1000),
             sense_body_step=round(self.config.step_s * 1000),
             synch_see_offset=0,
+            goal_width=self.world.scales.goal_width,
         )
         out = {}
         for v in (18.0, 19.0):
@@ -613,7 +617,7 @@ class Sim2DServer:
             "format": FORMAT, "version": VERSION, "dt": sc.cycle_s, "frames": len(self.frames),
             "field": {"half_length": bridge.PITCH_LENGTH / 2 / sc.length,
                       "half_width": bridge.PITCH_WIDTH / 2 / sc.length,
-                      "half_goal_width": bridge.GOAL_WIDTH / 2 / sc.length, "wall_margin": 0.0},
+                      "half_goal_width": sc.goal_width / 2 / sc.length, "wall_margin": 0.0},
             "agent_radius": g.ptype.player_size / sc.length, "ball_radius": g.model.ball_size / sc.length,
             "team_size": counts, "teams": {"blue": g.teams["r"] or "blue", "red": g.teams["l"] or "red"},
             "pose": pose, "ball": [list(sc.pos_to_ours(*f[1])) for f in self.frames],
@@ -684,6 +688,9 @@ class ServeArgs:
     capabilities: Literal["native", "matched"] = "native"
     """Sim2D players' movement and kick: 'native' (rcssserver's parameters) or 'matched' (their top speed,
     acceleration and kick speed are our agents' limits; advertised and simulated alike)."""
+    goal_width: float = bridge.GOAL_WIDTH
+    """Goal width in Sim2D metres, advertised (server_param goal_width) and simulated (default rcssserver's
+    14.02 m: 0.74 m of ours at --length-scale 19; 18.24 is our full field's 0.96 m goal)."""
     kick_off_wait: int = 20
     """Cycles before the automatic kick-off once every expected player is connected."""
     connect_wait: int = 300
@@ -729,6 +736,7 @@ class ServeArgs:
             ("half_time", 0.1, 36000.0),
             ("length_scale", 1.0, 1000.0),
             ("time_scale", 0.01, 1.0),
+            ("goal_width", bridge.MIN_GOAL_WIDTH, bridge.PITCH_WIDTH),
         ):
             check_range(_option(name), getattr(self, name), lo, hi)
         if not TEAM_NAME_RE.match(self.blue_name):
@@ -770,6 +778,7 @@ class ServeArgs:
             time_scale=self.time_scale,
             noise=not self.no_noise,
             capabilities=self.capabilities,
+            goal_width=self.goal_width,
             verbose=self.verbose,
             record_dir=self.record_dir,
             game=g,

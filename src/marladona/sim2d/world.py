@@ -20,7 +20,6 @@ import dataclasses
 import math
 
 from marladona.sim2d.bridge import (
-    GOAL_WIDTH,
     PITCH_LENGTH,
     PITCH_WIDTH,
     ModelParams,
@@ -169,7 +168,7 @@ class KinematicWorld(World):
         nx, ny = bx + bvx, by + bvy
         res = WorldStep()
         half_l, half_w = PITCH_LENGTH / 2, PITCH_WIDTH / 2
-        if abs(nx) > half_l and abs(ny) < GOAL_WIDTH / 2:
+        if abs(nx) > half_l and abs(ny) < self.scales.goal_width / 2:
             res.goal = RED if nx > 0 else BLUE  # Sim2D +x is blue's goal
             nx, ny, bvx, bvy = 0.0, 0.0, 0.0, 0.0
         elif _out_of_field(nx, ny):
