@@ -101,17 +101,20 @@ def test_helios_plays_the_roles_of_its_lineup(tmp_path):
     assert depth[(1, 7, 11)] > depth[()] + 0.15
 
 
-def test_helios_scores_against_standing_players_and_the_goal_ends_the_game_cleanly(tmp_path):
+@pytest.mark.parametrize("goal_width", [14.02, 18.24])
+def test_helios_scores_against_standing_players_and_the_goal_ends_the_game_cleanly(tmp_path, goal_width):
     """Our evaluation game (the first goal ends it, here from the defensive scenario's start) against a team
     that stands still: HELIOS's forwards score, and librcsc finds nothing wrong with the clock of the goal's
     cycle or of the end (a cycle that started in play counts, as in rcssserver; a repeated time in play makes
-    librcsc warn "called twice")."""
+    librcsc warn "called twice"). On our full field's goal (18.24 Sim2D m) too: HELIOS takes the advertised
+    width and still localises from the flags, which keep their default places."""
     from marladona.sim2d.evaluate import run_sim2d_games
 
     cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
     r = run_sim2d_games(cmd, games=1, blue="idle", team_size=3, log_dir=str(tmp_path), game_timeout_s=600,
-                        lineup=(1, 7, 11), scenario="defensive")
+                        lineup=(1, 7, 11), scenario="defensive", goal_width=goal_width)
     g = r["per_game"][0]
+    assert g["format"]["goal_width"] == goal_width
     assert not g.get("timed_out") and g["score"] == {"l": 1, "r": 0}
     assert g["duration_cycles"] < 300  # ended by the goal, before the 30 s
     assert r["client_warnings"] == []
