@@ -16,7 +16,8 @@ goals, where the ball was in play, HELIOS's goalie catches, both teams' spread),
 ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for",
 "goals_against", "opponent_catches", "ball_thirds", "spread", ..., "scenarios": {"offensive": {...}, ...}},
 "matched": {...}}, "goal_width", ...}``: W / D / L, ownership and ``ball_thirds`` in %, from blue's point of
-view; ``goal_width`` is the goal played, in Sim2D metres (``--goal-width``); ``ball_thirds`` is the share of the
+view; ``decided_win`` is the share of the decided games (won or lost) that we won, in % (none decided: null);
+``goal_width`` is the goal played, in Sim2D metres (``--goal-width``); ``ball_thirds`` is the share of the
 play cycles with the ball in our third, the middle third and HELIOS's third of the pitch; ``spread`` is, for us
 and for HELIOS, the mean distance from a player to its nearest teammate over the play cycles, in metres at our
 scale.
@@ -56,6 +57,8 @@ def _stats(per_game: list[dict]) -> dict:
         "games": n,
         "win": round(100.0 * c["win"] / n, 2), "draw": round(100.0 * c["draw"] / n, 2),
         "loss": round(100.0 * c["loss"] / n, 2),
+        # the share of the decided games (won or lost) that we won: the outcome split of games without draws
+        "decided_win": round(100.0 * c["win"] / (c["win"] + c["loss"]), 2) if c["win"] + c["loss"] else None,
         "ownership": round(100.0 * float(res.ownership[:, 0].mean()), 2),
         "opponent_ownership": round(100.0 * float(res.ownership[:, 1].mean()), 2),
         "goals_for": round(c["goals_for"] / n, 3), "goals_against": round(c["goals_against"] / n, 3),
@@ -78,7 +81,9 @@ def _mean_spread(per_game: list[dict], team: int) -> float | None:
 
 def _row(label: str, s: dict) -> str:
     own, mid, att = s["ball_thirds"]
-    return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {s['ownership']:.0f}"
+    decided = "-" if s["decided_win"] is None else f"{s['decided_win']:.0f}"
+    return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {decided} | "
+            f"{s['ownership']:.0f}"
             f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} | "
             f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} | {_m(s['spread'][0])} / "
             f"{_m(s['spread'][1])} |")
@@ -178,12 +183,12 @@ def main(argv: list[str] | None = None) -> int:
     what = f"{game['halves']} x {game['half_time_s']:g} s" + (", the first goal ends it" if game["end_on_goal"] else "")
     what += f", goal {game['goal_width']:g} m (Sim2D; {game['goal_width'] / Scales().length:.2f} m of ours)"
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, games of {what}; "
-          "W / D / L and ownership in % (ours / HELIOS), goals per game, the share of play with the ball in our "
-          "third / the middle / HELIOS's third (%), HELIOS goalie catches per game, spread (mean distance to the "
-          "nearest teammate, m at our scale: ours / HELIOS)")
-    print("| mode / scenario | games | win | draw | loss | own | HELIOS own | goals for | goals against | ball: ours /"
-          " middle / theirs | HELIOS catches | spread |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "W / D / L, the wins among the decided games and ownership in % (ours / HELIOS), goals per game, the "
+          "share of play with the ball in our third / the middle / HELIOS's third (%), HELIOS goalie catches per "
+          "game, spread (mean distance to the nearest teammate, m at our scale: ours / HELIOS)")
+    print("| mode / scenario | games | win | draw | loss | won of decided | own | HELIOS own | goals for "
+          "| goals against | ball: ours / middle / theirs | HELIOS catches | spread |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in modes:
         games = [g for gs in per[mode].values() for g in gs]
         s = _stats(games)

@@ -113,15 +113,9 @@ def test_bad_goal_widths_are_refused_by_name(capsys, tmp_path):
     assert ServerConfig().goal_width == GOAL_WIDTH
 
 
-def test_helios_benchmark_refuses_a_bad_goal_width_before_looking_for_helios(capsys):
-    import importlib.util
-    from pathlib import Path
-
-    spec = importlib.util.spec_from_file_location("helios_eval", Path(__file__).parents[1] / "bench" / "helios_eval.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+def test_helios_benchmark_refuses_a_bad_goal_width_before_looking_for_helios(capsys, helios_bench):
     with pytest.raises(SystemExit) as e:
-        bench.main(["--goal-width", "0", "--helios-dir", "/nonexistent"])
+        helios_bench.main(["--goal-width", "0", "--helios-dir", "/nonexistent"])
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert "--goal-width" in err and "Scales.goal_width=0.0" in err

@@ -154,15 +154,13 @@ def test_evaluate_plays_sim2d_in_every_scenario_and_records_the_games(tmp_path, 
         assert (out / "sim2d" / name / "game0.json").is_file()
 
 
-def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monkeypatch, capsys):
+def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monkeypatch, capsys, helios_bench):
     """``bench/helios_eval.py --out`` plays one game per call; game i of a scenario is ``game{i}`` (each call once
     wrote ``game0`` and renamed it, which overwrote game 0 with game 1). The Sim2D team here is the scripted one
     in the kinematic world, in place of HELIOS; the benchmark needs only a directory that looks like helios-base."""
-    import importlib.util
     import json
     import os
     import sys
-    from pathlib import Path
 
     helios = tmp_path / "helios"
     helios.mkdir()
@@ -175,9 +173,7 @@ def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monk
 
     scripted = sim2d_evaluate.run_sim2d_games
     monkeypatch.setattr(sim2d_evaluate, "run_sim2d_games", lambda cmd, games=1, **kw: scripted(team, games, **kw))
-    spec = importlib.util.spec_from_file_location("helios_eval", Path(__file__).parents[1] / "bench" / "helios_eval.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    bench = helios_bench
     out = tmp_path / "games"
     assert bench.main(["--helios-dir", str(helios), "--games", "3", "--scenarios", "equal", "--modes", "matched",
                        "--out", str(out)]) == 0
@@ -192,6 +188,25 @@ def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monk
     matched = line["modes"]["matched"]
     assert matched["games"] == 3 and matched["opponent_catches"] == 0  # the scripted team has no goalie
     assert sum(matched["ball_thirds"]) == pytest.approx(100.0, abs=0.2)
+    assert matched["decided_win"] is None or 0 <= matched["decided_win"] <= 100
+
+
+def _game(blue_goals: int, red_goals: int) -> dict:
+    """A Sim2D game summary with the fields the benchmark reads."""
+    team = {"ownership": 0.2, "passes": 0, "ownership_losses": 0, "catches": 0}
+    return {"blue": dict(team, goals=blue_goals), "red": dict(team, goals=red_goals), "duration_s": 10.0,
+            "ball_thirds": [0.2, 0.5, 0.3], "spread": [9.5, 19.0], "client_warnings": []}
+
+
+def test_helios_benchmark_counts_the_wins_among_the_decided_games(helios_bench):
+    """``decided_win``: of the games won or lost, the share won (draws left out), as the paper's split of games
+    that hardly ever end level; none when every game is drawn."""
+    stats = helios_bench._stats
+    assert stats([_game(1, 0), _game(0, 1), _game(0, 0), _game(1, 0)])["decided_win"] == pytest.approx(66.67)
+    assert stats([_game(1, 0), _game(0, 0)])["decided_win"] == 100.0
+    assert stats([_game(0, 0), _game(0, 0)])["decided_win"] is None
+    s = stats([_game(0, 1), _game(0, 0)])
+    assert s["decided_win"] == 0.0 and s["draw"] == 50.0 and s["spread"] == [0.5, 1.0]
 
 
 def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
