@@ -14,8 +14,8 @@ from typing import Annotated, Literal
 
 import tyro
 
-from marladona.config import PlayConfig, check_range
-from marladona.sim2d.bridge import GOAL_WIDTH, MIN_GOAL_WIDTH, PITCH_WIDTH
+from marladona.config import PlayConfig
+from marladona.sim2d.bridge import GOAL_WIDTH, check_goal_width
 
 USAGE = """usage: marladona <command> [options]
 
@@ -100,7 +100,7 @@ class EvaluateArgs:
             raise ValueError(f"EvaluateArgs.team_size={self.team_size} is out of range; allowed 1..11")
         if "sim2d" in [o.strip() for o in self.opponents.split(",")] and not self.sim2d_team_cmd.strip():
             raise ValueError("EvaluateArgs.sim2d_team_cmd is empty; opponent sim2d needs --sim2d-team-cmd")
-        check_range("EvaluateArgs.sim2d_goal_width", self.sim2d_goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
+        check_goal_width("EvaluateArgs.sim2d_goal_width", self.sim2d_goal_width)
         if self.sim2d_pitch and self.field_level is not None:
             raise ValueError(f"EvaluateArgs.sim2d_pitch and field_level={self.field_level} exclude each other: "
                              f"the Sim2D pitch is a field level of its own")

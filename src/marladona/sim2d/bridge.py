@@ -49,6 +49,14 @@ PITCH_WIDTH = 68.0
 GOAL_WIDTH = 14.02
 MIN_GOAL_WIDTH = 2.0
 """Narrowest goal a server may be told to play (``Scales.goal_width``, Sim2D metres)."""
+
+
+def check_goal_width(name: str, value: float) -> None:
+    """Raise ``ValueError`` naming ``name``, ``value`` and the allowed range unless ``value`` is a goal width
+    (Sim2D metres) a server can play: from :data:`MIN_GOAL_WIDTH` to the pitch width."""
+    from marladona.config import check_range
+
+    check_range(name, value, MIN_GOAL_WIDTH, PITCH_WIDTH)
 GOAL_DEPTH = 2.44
 PENALTY_AREA_LENGTH = 16.5
 PENALTY_AREA_WIDTH = 40.32
@@ -132,11 +140,7 @@ class Scales:
     landmark table has them, which it builds with the default width before ``server_param`` arrives."""
 
     def __post_init__(self) -> None:
-        from marladona.config import check_range
-
-        check_range("Scales.length", self.length, 1.0, 1000.0)
-        check_range("Scales.cycle_s", self.cycle_s, 0.01, 1.0)
-        check_range("Scales.goal_width", self.goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
+        check_goal_width("Scales.goal_width", self.goal_width)
 
     def pos_to_ours(self, x: float, y: float) -> tuple[float, float]:
         return -x / self.length, -y / self.length

@@ -46,8 +46,7 @@ import subprocess
 import tempfile
 from typing import TYPE_CHECKING
 
-from marladona.config import check_range
-from marladona.sim2d.bridge import CAPABILITIES, GOAL_WIDTH, MIN_GOAL_WIDTH, PITCH_WIDTH
+from marladona.sim2d.bridge import CAPABILITIES, GOAL_WIDTH, check_goal_width
 from marladona.sim2d.game import GameConfig
 from marladona.sim2d.server import ServerConfig, Sim2DServer
 
@@ -151,7 +150,7 @@ def run_sim2d_games(
         raise ValueError(f"record_start={record_start} is out of range; allowed >= 0")
     if capabilities not in CAPABILITIES:
         raise ValueError(f"capabilities={capabilities!r} is not allowed; allowed: {', '.join(CAPABILITIES)}")
-    check_range("goal_width", goal_width, MIN_GOAL_WIDTH, PITCH_WIDTH)
+    check_goal_width("goal_width", goal_width)
     if not team_cmd.strip():
         raise ValueError("team_cmd is empty; give the command that starts the Sim2D team")
     if isinstance(scenario, str):

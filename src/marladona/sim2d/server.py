@@ -736,9 +736,9 @@ class ServeArgs:
             ("half_time", 0.1, 36000.0),
             ("length_scale", 1.0, 1000.0),
             ("time_scale", 0.01, 1.0),
-            ("goal_width", bridge.MIN_GOAL_WIDTH, bridge.PITCH_WIDTH),
         ):
             check_range(_option(name), getattr(self, name), lo, hi)
+        bridge.check_goal_width(_option("goal_width"), self.goal_width)
         if not TEAM_NAME_RE.match(self.blue_name):
             raise ValueError(f"--blue-name={self.blue_name!r}: allowed 1-15 characters of [-+_a-zA-Z0-9]")
         if self.blue not in ("bot", "idle", "sim2d"):
