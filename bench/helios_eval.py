@@ -12,15 +12,16 @@ uniform numbers, and so other roles of its formation (default 1 to the team size
 centre backs).
 
 Prints one line per game, then a table per mode and scenario (W / D / L in %, ball ownership of both teams,
-goals, where the ball was in play, HELIOS's goalie catches, both teams' spread), then a final JSON line
-``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for",
-"goals_against", "opponent_catches", "ball_thirds", "spread", ..., "scenarios": {"offensive": {...}, ...}},
-"matched": {...}}, "goal_width", ...}``: W / D / L, ownership and ``ball_thirds`` in %, from blue's point of
-view; ``decided_win`` is the share of the decided games (won or lost) that we won, in % (none decided: null);
-``goal_width`` is the goal played, in Sim2D metres (``--goal-width``); ``ball_thirds`` is the share of the
-play cycles with the ball in our third, the middle third and HELIOS's third of the pitch; ``spread`` is, for us
-and for HELIOS, the mean distance from a player to its nearest teammate over the play cycles, in metres at our
-scale.
+goals, where the ball was in play, HELIOS's goalie catches and tackles, both teams' spread), then a final JSON
+line ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "opponent_ownership", "goals_for",
+"goals_against", "opponent_catches", "opponent_tackles", "opponent_tackle_hits", "ball_thirds", "spread", ...,
+"scenarios": {"offensive": {...}, ...}}, "matched": {...}}, "goal_width", ...}``: W / D / L, ownership and
+``ball_thirds`` in %, from blue's point of view; ``decided_win`` is the share of the decided games (won or
+lost) that we won, in % (none decided: null); ``goal_width`` is the goal played, in Sim2D metres
+(``--goal-width``); ``ball_thirds`` is the share of the play cycles with the ball in our third, the middle
+third and HELIOS's third of the pitch; ``opponent_tackles`` and ``opponent_tackle_hits`` are HELIOS's tackles
+per game, tried and those that moved the ball; ``spread`` is, for us and for HELIOS, the mean distance from a
+player to its nearest teammate over the play cycles, in metres at our scale.
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -64,6 +65,9 @@ def _stats(per_game: list[dict]) -> dict:
         "goals_for": round(c["goals_for"] / n, 3), "goals_against": round(c["goals_against"] / n, 3),
         # where the play was and how often the Sim2D goalie caught the ball (our team has no goalie)
         "opponent_catches": round(sum(g["red"]["catches"] for g in per_game) / n, 3),
+        # HELIOS's tackles per game: attempts in play, and those that moved the ball (our agents cannot tackle)
+        "opponent_tackles": round(sum(g["red"]["tackles"] for g in per_game) / n, 3),
+        "opponent_tackle_hits": round(sum(g["red"]["tackle_hits"] for g in per_game) / n, 3),
         "ball_thirds": [round(100.0 * sum(g["ball_thirds"][k] for g in per_game) / n, 1) for k in range(3)],
         # mean distance (our metres) from a player to its nearest teammate: how compact each team plays
         "spread": [_mean_spread(per_game, t) for t in (0, 1)],
@@ -85,7 +89,8 @@ def _row(label: str, s: dict) -> str:
     return (f"| {label} | {s['games']} | {s['win']:.0f} | {s['draw']:.0f} | {s['loss']:.0f} | {decided} | "
             f"{s['ownership']:.0f}"
             f" | {s['opponent_ownership']:.0f} | {s['goals_for']:.2f} | {s['goals_against']:.2f} | "
-            f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} | {_m(s['spread'][0])} / "
+            f"{own:.0f} / {mid:.0f} / {att:.0f} | {s['opponent_catches']:.2f} | {s['opponent_tackle_hits']:.2f} / "
+            f"{s['opponent_tackles']:.2f} | {_m(s['spread'][0])} / "
             f"{_m(s['spread'][1])} |")
 
 
@@ -185,10 +190,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"\n{a.checkpoint} vs HELIOS, {a.team_size}v{a.team_size}, games of {what}; "
           "W / D / L, the wins among the decided games and ownership in % (ours / HELIOS), goals per game, the "
           "share of play with the ball in our third / the middle / HELIOS's third (%), HELIOS goalie catches per "
-          "game, spread (mean distance to the nearest teammate, m at our scale: ours / HELIOS)")
+          "game, HELIOS tackles per game (that moved the ball / tried), spread (mean distance to the nearest "
+          "teammate, m at our scale: ours / HELIOS)")
     print("| mode / scenario | games | win | draw | loss | won of decided | own | HELIOS own | goals for "
-          "| goals against | ball: ours / middle / theirs | HELIOS catches | spread |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| goals against | ball: ours / middle / theirs | HELIOS catches | HELIOS tackles | spread |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for mode in modes:
         games = [g for gs in per[mode].values() for g in gs]
         s = _stats(games)

@@ -11,6 +11,7 @@ the best evaluation is exported, policy only, to ``--export`` (default ``pretrai
     nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
     python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it
     python bench/time_to_skill.py --export-only runs/time_to_skill           # export the best so far
+    python bench/time_to_skill.py --plot runs/a runs/b --plot-out curves.png # draw runs' curves
 
 The last line is JSON: ``{"best_win_rate": ..., "best_at_train_s": ..., "reached_80_at_train_s": ..., ...}``.
 """
@@ -123,6 +124,19 @@ def _kl_target(text: str) -> float | None:
     return value
 
 
+def plot(run_dirs: list[str], out: list[str], target: float = 0.8) -> None:
+    """Draw the runs' evaluation curves (``marladona.viz.curves``) and print each run's summary as JSON."""
+    from marladona.viz.curves import curve_figure, curve_summary, run_curve
+
+    curves = [run_curve(d) for d in run_dirs]
+    written = curve_figure(curves, out, target=target)
+    summaries = [curve_summary(c, target) for c in curves]
+    for s in summaries:
+        print(json.dumps(s))
+    print(json.dumps({"figure": written, "target": target, "runs": len(curves),
+                      "reached_target": sum(s["reached_target_at_min"] is not None for s in summaries)}))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", default="runs/time_to_skill")
@@ -205,7 +219,15 @@ def main() -> None:
                     help="the evaluations' opponent, a scripted adversary (default bot); it ranks the export")
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
     ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
+    ap.add_argument("--plot", nargs="+", default=None, metavar="RUN_DIR",
+                    help="only draw these runs' curves (marladona.viz.curves) to --plot-out and print a JSON line "
+                         "per run and a summary line")
+    ap.add_argument("--plot-out", nargs="+", default=["time_to_skill.png"], metavar="FILE",
+                    help="the figure's files, the format from each suffix (default time_to_skill.png)")
     args = ap.parse_args()
+    if args.plot:
+        plot(args.plot, args.plot_out)
+        return
     if args.devices != 1:
         par.use_host_devices(args.devices or None)  # XLA CPU devices, before JAX's first computation
     if args.export_only:

@@ -193,7 +193,7 @@ def test_helios_benchmark_records_every_game_under_its_own_number(tmp_path, monk
 
 def _game(blue_goals: int, red_goals: int) -> dict:
     """A Sim2D game summary with the fields the benchmark reads."""
-    team = {"ownership": 0.2, "passes": 0, "ownership_losses": 0, "catches": 0}
+    team = {"ownership": 0.2, "passes": 0, "ownership_losses": 0, "catches": 0, "tackles": 2, "tackle_hits": 1}
     return {"blue": dict(team, goals=blue_goals), "red": dict(team, goals=red_goals), "duration_s": 10.0,
             "ball_thirds": [0.2, 0.5, 0.3], "spread": [9.5, 19.0], "client_warnings": []}
 

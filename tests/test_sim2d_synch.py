@@ -297,3 +297,35 @@ def test_the_game_summary_gives_each_teams_spread():
     blue = [(p.b.x, p.b.y) for p in game.players.values() if p.side == "r"]
     nearest = [min(math.dist(a, b) for b in blue if b is not a) for a in blue]
     assert s["spread"][0] == pytest.approx(sum(nearest) / 3)
+
+
+def test_tackles_are_counted_per_team_in_the_game_summary():
+    """The summary counts each side's tackles in play and those that moved the ball (HELIOS's way of taking the
+    ball, which ``bench/helios_eval.py`` reports; our agents cannot tackle)."""
+    import math
+
+    from marladona.sim2d.game import Game, GameConfig
+    from marladona.sim2d.server import ServerConfig, make_world
+
+    game = Game(GameConfig(team_size=1, blue="idle", seed=0), make_world(ServerConfig(world="kinematic")))
+    player = game.join("Cli", 18, False)
+    game.command(player, [["move", "-10", "0"]])
+    game.step()
+    game.referee.kick_off("l")
+    game.referee.ball_played()
+    px, py, reach = player.b.x, player.b.y, 0.65 * game.model.tackle_dist
+    heading = math.radians(player.b.body)
+    game.world.set_ball(px + reach * math.cos(heading), py + reach * math.sin(heading))  # in front: 7.5 % fail
+    game.command(player, [["tackle", "0"]])
+    game.step()
+    s = game.summary()
+    assert s["red"]["tackles"] == 1 and s["red"]["tackle_hits"] == 1
+    assert math.hypot(*game.world.ball()[2:]) > 0  # the tackle moved the ball
+    for _ in range(game.model.tackle_cycles + 1):  # the tackler is frozen for tackle_cycles
+        game.step()
+    game.world.set_ball(px + 30.0, py)  # far out of reach: the tackle is tried and misses
+    game.command(player, [["tackle", "0"]])
+    game.step()
+    s = game.summary()
+    assert (s["red"]["tackles"], s["red"]["tackle_hits"]) == (2, 1)
+    assert (s["blue"]["tackles"], s["blue"]["tackle_hits"]) == (0, 0)

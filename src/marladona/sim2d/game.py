@@ -245,6 +245,8 @@ class Game:
             "goals": [0, 0],
             "play_cycles": 0,
             "catches": [0, 0],
+            "tackles": [0, 0],
+            "tackle_hits": [0, 0],
             "ball_thirds": [0, 0, 0],
             "spread_sum": [0.0, 0.0],
             "spread_cycles": [0, 0],
@@ -496,7 +498,10 @@ class Game:
             return
         bx, by, _, _ = self.world.ball()
         acc = bridge.tackle(p.b, (bx, by), direction, self.model, self.rng)
+        team = self.team_of_side(p.side)
+        self.stats["tackles"][team] += 1
         if acc is not None:
+            self.stats["tackle_hits"][team] += 1
             self.ball_accel[0] += acc[0]
             self.ball_accel[1] += acc[1]
             self.kick_side = p.side
@@ -1060,6 +1065,8 @@ class Game:
                 "passes": self.stats["passes"][BLUE],
                 "ownership_losses": self.stats["ownership_losses"][BLUE],
                 "catches": self.stats["catches"][BLUE],
+                "tackles": self.stats["tackles"][BLUE],
+                "tackle_hits": self.stats["tackle_hits"][BLUE],
             },
             "red": {
                 "name": red,
@@ -1069,6 +1076,8 @@ class Game:
                 "passes": self.stats["passes"][RED],
                 "ownership_losses": self.stats["ownership_losses"][RED],
                 "catches": self.stats["catches"][RED],
+                "tackles": self.stats["tackles"][RED],
+                "tackle_hits": self.stats["tackle_hits"][RED],
             },
             "outcome_blue": outcome,
             "ball_out": self.stats["ball_out"],

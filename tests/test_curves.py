@@ -1,0 +1,71 @@
+"""marladona.viz.curves and ``bench/time_to_skill.py --plot``: a run's training curves against training time."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from marladona.viz.curves import curve_figure, curve_summary, run_curve
+
+
+def _run_dir(root: Path, name: str, evals: list[tuple[int, float]]) -> Path:
+    """A run of 8 iterations of 30 s each: stage 0, stage 1 from iteration 3, stage 2 from 6; a buffer addition
+    and the dense rewards' removal at iteration 7; evaluations (iteration, win rate) at 30 s per iteration."""
+    d = root / name
+    d.mkdir()
+    rows = []
+    for it in range(1, 9):
+        rows.append({"train/iteration": it, "perf/iteration_s": 30.0,
+                     "curriculum/stage": 0.0 if it < 3 else 1.0 if it < 6 else 2.0,
+                     "curriculum/field_level": float(min(it, 3)), "game/win_rate": it / 10,
+                     "selfplay/added": 1.0 if it == 7 else 0.0, "selfplay/dense_removed_now": 1.0 if it == 7 else 0.0})
+    (d / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (d / "time_to_skill.jsonl").write_text("".join(
+        json.dumps({"iteration": it, "train_s": 30.0 * it, "opponent": "bot", "win_rate": w}) + "\n"
+        for it, w in evals))
+    return d
+
+
+def test_run_curve_reads_the_minutes_the_stages_and_the_events(tmp_path):
+    c = run_curve(_run_dir(tmp_path, "a", [(2, 0.1), (4, 0.85), (8, 0.6)]))
+    assert c["label"] == "a"  # no config.json: the directory's name
+    assert c["minutes"] == pytest.approx([0.5 * k for k in range(1, 9)])
+    # a stage begins when its first iteration starts: iteration 3 after 2 x 30 s, iteration 6 after 5 x 30 s
+    assert c["stage_begins"] == [(0, 0.0), (1, 1.0), (2, 2.5)]
+    assert c["added_minutes"] == [3.5] and c["dense_removed_minutes"] == 3.5
+    assert c["eval_minutes"] == pytest.approx([1.0, 2.0, 4.0]) and c["eval_win_rate"] == [0.1, 0.85, 0.6]
+    s = curve_summary(c, target=0.8)
+    assert (s["best_win_rate"], s["best_at_min"], s["best_iteration"]) == (0.85, 2.0, 4)
+    assert s["reached_target_at_min"] == 2.0 and s["stage_begins_min"] == {"0": 0.0, "1": 1.0, "2": 2.5}
+    assert curve_summary(c, target=0.9)["reached_target_at_min"] is None
+
+
+def test_curve_figure_writes_each_file_and_refuses_bad_input(tmp_path):
+    curves = [run_curve(_run_dir(tmp_path, n, [(4, 0.5)])) for n in ("a", "b")]
+    out = curve_figure(curves, [tmp_path / "c.png", tmp_path / "c.svg"])
+    assert [Path(p).name for p in out] == ["c.png", "c.svg"]
+    assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "<svg" in (tmp_path / "c.svg").read_text()[:2000]
+    with pytest.raises(ValueError, match=r"target=1.5 is outside the allowed range \[0, 1\]"):
+        curve_figure(curves, [tmp_path / "d.png"], target=1.5)
+    with pytest.raises(ValueError, match="at least one"):
+        curve_figure([], [tmp_path / "d.png"])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(FileNotFoundError, match="empty"):
+        run_curve(tmp_path / "empty")
+
+
+def test_time_to_skill_plot_prints_a_line_per_run_and_a_summary(tmp_path):
+    runs = [_run_dir(tmp_path, "a", [(4, 0.85)]), _run_dir(tmp_path, "b", [(4, 0.5)])]
+    bench = Path(__file__).parents[1] / "bench" / "time_to_skill.py"
+    out = subprocess.run([sys.executable, str(bench), "--plot", *map(str, runs), "--plot-out",
+                          str(tmp_path / "f.png")], capture_output=True, text=True, timeout=120, check=True).stdout
+    lines = [json.loads(line) for line in out.strip().splitlines()]
+    assert [line["label"] for line in lines[:2]] == ["a", "b"]
+    assert lines[0]["reached_target_at_min"] == 2.0 and lines[1]["reached_target_at_min"] is None
+    assert lines[-1] == {"figure": [str(tmp_path / "f.png")], "target": 0.8, "runs": 2, "reached_target": 1}
+    assert (tmp_path / "f.png").stat().st_size > 1000
