@@ -254,18 +254,24 @@ def test_cli_serves_a_game_and_prints_the_summary():
     c.close()
 
 
-def test_goalie_catches_and_the_balls_third_are_in_the_game_summary():
-    """The summary counts each side's goalie catches and where the ball was in play (blue's thirds), which
-    ``bench/helios_eval.py`` reports per mode."""
+def _one_client_in_play(team: str, goalie: bool, x: float):
+    """A 1v1 kinematic game (blue idle) whose one client (side l) has moved to ``(x, 0)``, then in play."""
     from marladona.sim2d.game import Game, GameConfig
     from marladona.sim2d.server import ServerConfig, make_world
 
     game = Game(GameConfig(team_size=1, blue="idle", seed=0), make_world(ServerConfig(world="kinematic")))
-    keeper = game.join("Keeper", 18, True)
-    game.command(keeper, [["move", "-50", "0"]])
+    player = game.join(team, 18, goalie)
+    game.command(player, [["move", str(x), "0"]])
     game.step()
     game.referee.kick_off("l")
     game.referee.ball_played()
+    return game, player
+
+
+def test_goalie_catches_and_the_balls_third_are_in_the_game_summary():
+    """The summary counts each side's goalie catches and where the ball was in play (blue's thirds), which
+    ``bench/helios_eval.py`` reports per mode."""
+    game, keeper = _one_client_in_play("Keeper", True, -50)
     assert game.referee.mode == "play_on"
     game.world.set_ball(-49.4, 0.0)  # in front of the keeper, in its penalty area: blue's attacking third
     game.command(keeper, [["catch", "0"]])
@@ -304,15 +310,7 @@ def test_tackles_are_counted_per_team_in_the_game_summary():
     ball, which ``bench/helios_eval.py`` reports; our agents cannot tackle)."""
     import math
 
-    from marladona.sim2d.game import Game, GameConfig
-    from marladona.sim2d.server import ServerConfig, make_world
-
-    game = Game(GameConfig(team_size=1, blue="idle", seed=0), make_world(ServerConfig(world="kinematic")))
-    player = game.join("Cli", 18, False)
-    game.command(player, [["move", "-10", "0"]])
-    game.step()
-    game.referee.kick_off("l")
-    game.referee.ball_played()
+    game, player = _one_client_in_play("Cli", False, -10)
     px, py, reach = player.b.x, player.b.y, 0.65 * game.model.tackle_dist
     heading = math.radians(player.b.body)
     game.world.set_ball(px + reach * math.cos(heading), py + reach * math.sin(heading))  # in front: 7.5 % fail
