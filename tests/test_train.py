@@ -409,3 +409,23 @@ def test_the_progress_line_names_who_plays_red(capsys):
     assert "75/25/0 % of 4 games vs standing teams  levels" in lines[0]
     assert "games vs bot (25 % static)  levels" in lines[1]
     assert "games vs bot (25 % static, 50 % buffer of 3)  levels" in lines[2]
+
+
+def test_a_run_says_what_it_does_before_the_first_compile(tmp_path, capsys):
+    """Before the first iteration (which waits for XLA's compile) a run prints where it writes, what one
+    iteration is and that the first one compiles; a resume says where it continues; then the iterations."""
+    from pathlib import Path
+
+    from marladona.train.runner import start_line
+
+    cfg = dataclasses.replace(TINY, devices=1, progress=False)
+    line = start_line(cfg, Path("runs/x"), 0)
+    assert line.startswith(f"training into runs/x: iterations 1-{cfg.iterations}, each {cfg.num_envs} games x "
+                           f"{cfg.ppo.num_steps} steps then {cfg.ppo.num_epochs} PPO epochs, on 1 cpu device;")
+    assert "compiles" in line
+    assert start_line(cfg, Path("runs/x"), 2).startswith("resuming runs/x after iteration 2: iterations 3-")
+    assert "nothing to do" in start_line(cfg, Path("runs/x"), cfg.iterations)
+    train(dataclasses.replace(cfg, run_dir=str(tmp_path / "r"), iterations=1))
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith(f"training into {tmp_path / 'r'}: iterations 1-1,")
+    assert out[1].startswith("iteration 1/1 ")

@@ -279,6 +279,19 @@ class _Progress:
             self.bar.stop()
 
 
+def start_line(config: TrainConfig, run_dir: Path, start: int) -> str:
+    """The line a run prints before its first iteration: where it writes, what one iteration is, and that the
+    first one waits for XLA to compile the training program."""
+    what = f"resuming {run_dir} after iteration {start}" if start else f"training into {run_dir}"
+    if start >= config.iterations:
+        return f"{what}: nothing to do, iterations={config.iterations} are done"
+    platform = jax.devices()[0].platform
+    return (f"{what}: iterations {start + 1}-{config.iterations}, each {config.num_envs} games x "
+            f"{config.ppo.num_steps} steps then {config.ppo.num_epochs} PPO epochs, on {config.devices} "
+            f"{platform} device{'s' if config.devices != 1 else ''}; the first iteration compiles the training "
+            f"program first (a minute or more on a CPU)")
+
+
 def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str, float] | None) -> list[str]:
     """Log lines for the triggers that fired in this iteration (``previous``: the last iteration's scalars)."""
     events = []
@@ -336,6 +349,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=start + 1 if start else None)
     control_dt = trainer.env.control_dt(trainer.env_params)
     progress = _Progress(config.progress, start, config.iterations, config.adversary)
+    progress.note(start_line(config, run_dir, start))
     previous = None
     try:
         with open(run_dir / "metrics.jsonl", "a") as log:
