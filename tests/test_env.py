@@ -439,7 +439,7 @@ def test_curricula_move_levels_by_the_game_outcome(env3):
     np.testing.assert_array_equal(np.asarray(new.next_ball_level), np.asarray(new.ball_level))
     # The new game is really played on its new level: the field geometry follows it.
     assert np.isclose(float(env3.geometry(new.field_level, params)[0][1]), params.field_lengths[0] / 2)
-    # A win at the top field level: the next level is drawn in [field_level_min, field_level_max].
+    # A win at the top field level (field_top_stay 0): the next level is drawn in [field_level_min, field_level_max].
     top = [(3, 10, "blue")] * 64
     new, *_ = step(keys(64, 1), _curriculum_batch(env3, params, top), zero_actions(env3, 64), params)
     levels = set(np.asarray(new.field_level).tolist())

@@ -99,7 +99,8 @@ def test_unknown_formats_are_refused_by_name(tmp_path):
 
 def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
     """Migrations leave a current config alone; the shipped contact-model-1 checkpoint (format 1) was trained
-    with this release's defaults but for the contact model (1, the physics before) and loads as such."""
+    with this release's defaults but for the contact model (1, the physics before), the stage limit and the top
+    level's stay, and loads as such."""
     data = config_to_dict(TrainConfig())
     model_1 = TrainConfig().env_params.replace(contact_model=1)
     assert migrations.config_from_saved(data, migrations.FORMAT_VERSION) == TrainConfig()
@@ -110,7 +111,8 @@ def test_current_configs_and_the_shipped_checkpoint_load_unchanged():
     assert (shipped.static_share, shipped.stages, shipped.initial_field_level, shipped.initial_ball_level) == (
         default.static_share, dataclasses.replace(default.stages, max_iterations=0), default.initial_field_level,
         default.initial_ball_level)
-    assert shipped.env == default.env and shipped.env_params == model_1
+    # trained before the recipe kept the games won on the full field there (field_top_stay 1)
+    assert shipped.env == default.env and shipped.env_params == model_1.replace(field_top_stay=0.0)
 
 
 def test_format2_configs_keep_contact_model_1_and_the_current_format_states_its_model():

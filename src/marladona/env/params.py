@@ -91,8 +91,9 @@ class EnvParams:
     that range (so that easy levels are not forgotten). Off: a game keeps its level."""
     field_top_stay: float = 0.0
     """Probability that a win at the top field level keeps the next game at the top level instead of drawing
-    its level uniformly (0: always draw, legged_gym's rule; 1: a game leaves the top level only by a loss).
-    With 0, once most games are won about half of them are played below the top level."""
+    its level uniformly (0: always draw, legged_gym's rule; 1: a game leaves the top level only by a loss, the
+    training recipe's value in ``TrainConfig.env_params``). With 0, once most games are won about half of them
+    are played below the top level."""
     # --- bodies -----------------------------------------------------------------------------------------
     agent_radius: float = 0.1
     """Agent disc radius (m)."""

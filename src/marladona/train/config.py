@@ -308,9 +308,11 @@ class TrainConfig:
     """PPO settings."""
     env: EnvConfig = EnvConfig()
     """Static environment shapes."""
-    env_params: EnvParams = EnvParams(field_curriculum=True, ball_curriculum=True, ball_level_min=0)
+    env_params: EnvParams = EnvParams(field_curriculum=True, ball_curriculum=True, ball_level_min=0,
+                                      field_top_stay=1.0)
     """Numeric environment parameters. Training defaults: the field and ball-spawn curricula on, ball levels
-    0 (deep in blue's half) to 10 (the centre); evaluation plays the top levels of both."""
+    0 (deep in blue's half) to 10 (the centre), and a game won at the top field level stays there
+    (``field_top_stay`` 1: it leaves the full field only by a loss); evaluation plays the top levels of both."""
     stages: StageConfig = StageConfig()
     """The staged curriculum: team sizes and dense rewards that change at a training win rate."""
     selfplay: SelfPlayConfig = SelfPlayConfig()
