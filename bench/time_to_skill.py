@@ -163,8 +163,9 @@ def main() -> None:
                     default=(TrainConfig().env_params.team_size_min, TrainConfig().env_params.team_size_max),
                     help="range of the players per team drawn for the training games (EnvParams.team_size_min/max; "
                          "the evaluation always plays 3v3)")
-    ap.add_argument("--field-top-stay", type=float, default=TrainConfig().env_params.field_top_stay,
-                    help="probability that a win at the top field level stays there (EnvParams.field_top_stay)")
+    ap.add_argument("--field-top-stay", type=float, default=None,
+                    help="probability that a win at the top field level stays there (EnvParams.field_top_stay; "
+                         f"default {TrainConfig().env_params.field_top_stay:g}, with --previous-recipe 0)")
     ap.add_argument("--init-from", default=None, metavar="CHECKPOINT",
                     help="start from this checkpoint's parameters instead of drawn ones (TrainConfig.init_from): "
                          "the time to fine-tune it")
@@ -208,7 +209,7 @@ def main() -> None:
     ap.add_argument("--no-stages", action="store_true", help="no staged curriculum (StageConfig.off())")
     ap.add_argument("--previous-recipe", action="store_true",
                     help="the recipe before static first: a quarter of the games static from the start, one "
-                         "stage (3v3 at the trigger), levels drawn per game")
+                         "stage (3v3 at the trigger), levels drawn per game, won top-level games drawn again")
     ap.add_argument("--devices", type=int, default=TrainConfig().devices,
                     help="data-parallel devices (TrainConfig.devices; 0: one per core)")
     ap.add_argument("--eval-every", type=int, default=25, help="iterations between evaluations")
@@ -236,7 +237,9 @@ def main() -> None:
     stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate,
                                        max_iterations=args.stage_max_iterations)
     static_share, initial = TrainConfig().static_share, args.initial_levels
+    top_stay = TrainConfig().env_params.field_top_stay if args.field_top_stay is None else args.field_top_stay
     if args.previous_recipe:
+        top_stay = 0.0 if args.field_top_stay is None else args.field_top_stay
         stage_config = dataclasses.replace(stage_config, team_size_min=(3,), team_size_max=(3,),
                                            dense_scale=(1.0,), static_share=())
         static_share, initial = 0.25, "drawn"
@@ -268,7 +271,7 @@ def main() -> None:
                                                  saturation_coef=args.saturation_coef,
                                                  lr_schedule=args.lr_schedule, desired_kl=args.desired_kl),
                          env_params=env_params.replace(
-                             field_top_stay=args.field_top_stay, team_size_min=args.team_sizes[0],
+                             field_top_stay=top_stay, team_size_min=args.team_sizes[0],
                              team_size_max=args.team_sizes[1],
                              dense_scale=0.0 if args.sparse else env_params.dense_scale,
                              goalie_catch=TEAM_CHOICES[args.goalie_catch],
