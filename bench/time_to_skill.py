@@ -31,17 +31,11 @@ from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train.config import StageConfig, TrainConfig
 from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
-
-CURVE = "time_to_skill.jsonl"
+from marladona.viz.curves import EVALUATIONS, curve_figure, curve_summary, read_evaluations, run_curve
 
 
 class _StopAfter(Exception):
     """Raised by the hook to end the run once the wall-time budget is used."""
-
-
-def _curve(run_dir: Path) -> list[dict]:
-    path = run_dir / CURVE
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
 
 
 def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str = "bot"):
@@ -61,7 +55,7 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str =
                "goals_for": result["goals_for"], "goals_against": result["goals_against"],
                "train_win_rate": scalars.get("game/win_rate"), "stage": scalars.get("curriculum/stage"),
                "time": time.strftime("%Y-%m-%d %H:%M:%S")}
-        with open(run_dir / CURVE, "a") as f:
+        with open(run_dir / EVALUATIONS, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(f"[time-to-skill] iteration {iteration}, {train_s / 60:.1f} min of training: "
               f"{100 * result['win_rate']:.1f} % wins vs {opponent} (W/D/L {result['win']}/{result['draw']}/"
@@ -85,7 +79,7 @@ def _rank(row: dict) -> tuple:
 
 def export_best(run_dir: Path, export: Path) -> dict:
     """Export the best evaluated checkpoint still on disk (policy only) and return the curve summary."""
-    curve = _curve(run_dir)
+    curve = read_evaluations(run_dir)
     on_disk = {int(p.name.split("_")[1]): p for p in ckpt_lib.list_checkpoints(run_dir)}
     candidates = [row for row in curve if row["iteration"] in on_disk]
     summary: dict = {"evaluations": len(curve)}
@@ -126,8 +120,6 @@ def _kl_target(text: str) -> float | None:
 
 def plot(run_dirs: list[str], out: list[str], target: float = 0.8) -> None:
     """Draw the runs' evaluation curves (``marladona.viz.curves``) and print each run's summary as JSON."""
-    from marladona.viz.curves import curve_figure, curve_summary, run_curve
-
     curves = [run_curve(d) for d in run_dirs]
     written = curve_figure(curves, out, target=target)
     summaries = [curve_summary(c, target) for c in curves]
@@ -237,9 +229,10 @@ def main() -> None:
     stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate,
                                        max_iterations=args.stage_max_iterations)
     static_share, initial = TrainConfig().static_share, args.initial_levels
-    top_stay = TrainConfig().env_params.field_top_stay if args.field_top_stay is None else args.field_top_stay
+    top_stay = args.field_top_stay
+    if top_stay is None:
+        top_stay = 0.0 if args.previous_recipe else TrainConfig().env_params.field_top_stay
     if args.previous_recipe:
-        top_stay = 0.0 if args.field_top_stay is None else args.field_top_stay
         stage_config = dataclasses.replace(stage_config, team_size_min=(3,), team_size_max=(3,),
                                            dense_scale=(1.0,), static_share=())
         static_share, initial = 0.25, "drawn"

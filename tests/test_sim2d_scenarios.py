@@ -207,6 +207,7 @@ def test_helios_benchmark_counts_the_wins_among_the_decided_games(helios_bench):
     assert stats([_game(0, 0), _game(0, 0)])["decided_win"] is None
     s = stats([_game(0, 1), _game(0, 0)])
     assert s["decided_win"] == 0.0 and s["draw"] == 50.0 and s["spread"] == [0.5, 1.0]
+    assert (s["opponent_tackles"], s["opponent_tackle_hits"]) == (2.0, 1.0)  # HELIOS's, per game
 
 
 def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):

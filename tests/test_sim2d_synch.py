@@ -306,8 +306,8 @@ def test_the_game_summary_gives_each_teams_spread():
 
 
 def test_tackles_are_counted_per_team_in_the_game_summary():
-    """The summary counts each side's tackles in play and those that moved the ball (HELIOS's way of taking the
-    ball, which ``bench/helios_eval.py`` reports; our agents cannot tackle)."""
+    """The summary counts each side's tackles in play and those that moved the ball (a Sim2D team's tackles,
+    which ``bench/helios_eval.py`` reports; our agents cannot tackle)."""
     import math
 
     game, player = _one_client_in_play("Cli", False, -10)

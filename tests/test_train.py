@@ -422,7 +422,8 @@ def test_a_run_says_what_it_does_before_the_first_compile(tmp_path, capsys):
     line = start_line(cfg, Path("runs/x"), 0)
     assert line.startswith(f"training into runs/x: iterations 1-{cfg.iterations}, each {cfg.num_envs} games x "
                            f"{cfg.ppo.num_steps} steps then {cfg.ppo.num_epochs} PPO epochs, on 1 cpu device;")
-    assert "compiles" in line
+    assert line.endswith("the first iteration waits for XLA to compile the training program (a minute or more on "
+                         "a CPU)")
     assert start_line(cfg, Path("runs/x"), 2).startswith("resuming runs/x after iteration 2: iterations 3-")
     assert "nothing to do" in start_line(cfg, Path("runs/x"), cfg.iterations)
     train(dataclasses.replace(cfg, run_dir=str(tmp_path / "r"), iterations=1))

@@ -50,13 +50,6 @@ GOAL_WIDTH = 14.02
 MIN_GOAL_WIDTH = 2.0
 """Narrowest goal a server may be told to play (``Scales.goal_width``, Sim2D metres)."""
 
-
-def check_goal_width(name: str, value: float) -> None:
-    """Raise ``ValueError`` naming ``name``, ``value`` and the allowed range unless ``value`` is a goal width
-    (Sim2D metres) a server can play: from :data:`MIN_GOAL_WIDTH` to the pitch width."""
-    from marladona.config import check_range
-
-    check_range(name, value, MIN_GOAL_WIDTH, PITCH_WIDTH)
 GOAL_DEPTH = 2.44
 PENALTY_AREA_LENGTH = 16.5
 PENALTY_AREA_WIDTH = 40.32
@@ -69,6 +62,14 @@ TEAM_NAME_CHARS = "-+_a-zA-Z0-9"
 """Characters of a team name in ``init`` (``-``, ``+``, ``_``, letters and digits), at most 15 of them; the server
 refuses others, and game logs write names with these only."""
 TEAM_NAME_RE = re.compile(rf"^[{TEAM_NAME_CHARS}]{{1,15}}$")
+
+
+def check_goal_width(name: str, value: float) -> None:
+    """Raise ``ValueError`` naming ``name``, ``value`` and the allowed range unless ``value`` is a goal width
+    (Sim2D metres) a server can play: from :data:`MIN_GOAL_WIDTH` to the pitch width."""
+    from marladona.config import check_range
+
+    check_range(name, value, MIN_GOAL_WIDTH, PITCH_WIDTH)
 
 
 def team_name(text: str) -> str:

@@ -288,8 +288,8 @@ def start_line(config: TrainConfig, run_dir: Path, start: int) -> str:
     platform = jax.devices()[0].platform
     return (f"{what}: iterations {start + 1}-{config.iterations}, each {config.num_envs} games x "
             f"{config.ppo.num_steps} steps then {config.ppo.num_epochs} PPO epochs, on {config.devices} "
-            f"{platform} device{'s' if config.devices != 1 else ''}; the first iteration compiles the training "
-            f"program first (a minute or more on a CPU)")
+            f"{platform} device{'s' if config.devices != 1 else ''}; the first iteration waits for XLA to compile "
+            f"the training program (a minute or more on a CPU)")
 
 
 def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str, float] | None) -> list[str]:

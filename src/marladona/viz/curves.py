@@ -22,12 +22,15 @@ from typing import Any
 
 import numpy as np
 
-from marladona.viz.topdown import plt, save_figure
+from marladona.train.runner import load_run_config, read_metrics
 
 EVALUATIONS = "time_to_skill.jsonl"
+"""The file of a run directory in which ``bench/time_to_skill.py`` appends its evaluations, a JSON line each."""
 
 
-def _jsonl(path: Path) -> list[dict[str, Any]]:
+def read_evaluations(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """The parsed :data:`EVALUATIONS` of a run (empty when it has none)."""
+    path = Path(run_dir) / EVALUATIONS
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
 
 
@@ -36,14 +39,12 @@ def run_curve(run_dir: str | os.PathLike, label: str | None = None) -> dict[str,
     ``EnvParams.field_top_stay`` (from its ``config.json``). Raises ``FileNotFoundError`` naming the directory
     when it holds no ``metrics.jsonl``."""
     run_dir = Path(run_dir)
-    metrics = _jsonl(run_dir / "metrics.jsonl")
+    metrics = read_metrics(run_dir) if (run_dir / "metrics.jsonl").is_file() else []
     if not metrics:
         raise FileNotFoundError(f"no metrics.jsonl with rows in {run_dir} (not a training run directory)")
     if label is None:
         label = run_dir.name
         if (run_dir / "config.json").is_file():
-            from marladona.train.runner import load_run_config
-
             cfg = load_run_config(run_dir)
             label = f"{run_dir.name} (seed {cfg.seed}, field_top_stay {cfg.env_params.field_top_stay:g})"
     iteration = np.array([m["train/iteration"] for m in metrics], int)
@@ -53,7 +54,7 @@ def run_curve(run_dir: str | os.PathLike, label: str | None = None) -> dict[str,
     begins = [(int(stage[0]), 0.0)]
     begins += [(int(stage[k]), float(started[k])) for k in range(1, len(stage)) if stage[k] != stage[k - 1]]
     removed = [float(minutes[k]) for k, m in enumerate(metrics) if m.get("selfplay/dense_removed_now", 0.0) >= 1]
-    evals = _jsonl(run_dir / EVALUATIONS)
+    evals = read_evaluations(run_dir)
     return {
         "label": label,
         "iteration": iteration.tolist(),
@@ -86,6 +87,8 @@ def curve_figure(curves: Sequence[dict[str, Any]], paths: Sequence[str | os.Path
     run's evaluation win rate against training minutes, with a dashed line at ``target``, a tick where each
     curriculum stage began (``S1``, ``S2``, ...), dots where the self-play buffer grew and a cross where the
     dense rewards went; below, the training games' mean field level (``smooth`` iterations' running mean)."""
+    from marladona.viz.topdown import plt, save_figure  # matplotlib, only when a figure is drawn
+
     if not curves:
         raise ValueError("curve_figure needs at least one run's curves")
     if not 0.0 <= target <= 1.0:
