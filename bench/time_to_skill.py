@@ -275,6 +275,9 @@ def main() -> None:
     if args.resume:
         config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)
     run_dir = Path(args.resume or args.run_dir)
+    # the run's own start line counts to an iteration limit this benchmark never reaches: say when it stops
+    print(f"time to skill: stops after {args.hours:g} h of training (evaluations excluded); every {args.eval_every} "
+          f"iterations {args.eval_games} games against {args.eval_opponent} on the full field", flush=True)
     try:
         train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0, args.eval_opponent)])
     except _StopAfter:

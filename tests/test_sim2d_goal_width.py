@@ -100,6 +100,12 @@ def test_bad_goal_widths_are_refused_by_name(capsys, tmp_path):
     for bad in (1.0, 70.0, float("nan")):
         with pytest.raises(ValueError, match=r"Scales\.goal_width="):
             Scales(goal_width=bad)
+    # a zero or negative scale would divide by zero or mirror the pitch: refused by name, with the range
+    for field, kwargs in (("length", {"length": 0.0}), ("cycle_s", {"cycle_s": 0.0}), ("length", {"length": -19.0}),
+                          ("cycle_s", {"cycle_s": float("nan")})):
+        with pytest.raises(ValueError, match=rf"Scales\.{field}=.*(outside the allowed range \[|NaN)"):
+            Scales(**kwargs)
+    assert Scales(length=1.0, cycle_s=1.0).vel_to_ours(1.0, 0.0) == (-1.0, -0.0)
     with pytest.raises(ValueError, match=r"goal_width=0\.5 is outside the allowed range \[2\.0, 68\.0\]"):
         run_sim2d_games("true", goal_width=0.5)
     with pytest.raises(ValueError, match=r"EvaluateArgs\.sim2d_goal_width=100\.0 is outside"):

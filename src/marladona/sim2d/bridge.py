@@ -43,6 +43,10 @@ SIM2D_LENGTH_SCALE = 19.0
 """Sim2D metres per metre of our field (public MARLadona constant ``SIMULATION2D_SCALER``)."""
 SIM2D_TIME_SCALE = 0.1
 """Seconds of our game per Sim2D cycle (1 / the public constant ``SIMULATION2D_TIME_FACTOR`` = 10)."""
+LENGTH_SCALE_RANGE = (1.0, 1000.0)
+"""Length scales a bridge accepts (``Scales.length``, ``serve-sim2d --length-scale``)."""
+TIME_SCALE_RANGE = (0.01, 1.0)
+"""Time scales a bridge accepts (``Scales.cycle_s``, ``serve-sim2d --time-scale``)."""
 
 PITCH_LENGTH = 105.0
 PITCH_WIDTH = 68.0
@@ -141,6 +145,10 @@ class Scales:
     landmark table has them, which it builds with the default width before ``server_param`` arrives."""
 
     def __post_init__(self) -> None:
+        from marladona.config import check_range
+
+        check_range("Scales.length", self.length, *LENGTH_SCALE_RANGE)
+        check_range("Scales.cycle_s", self.cycle_s, *TIME_SCALE_RANGE)
         check_goal_width("Scales.goal_width", self.goal_width)
 
     def pos_to_ours(self, x: float, y: float) -> tuple[float, float]:

@@ -734,8 +734,8 @@ class ServeArgs:
         for name, lo, hi in (
             ("synch_timeout", 0.01, 60.0),
             ("half_time", 0.1, 36000.0),
-            ("length_scale", 1.0, 1000.0),
-            ("time_scale", 0.01, 1.0),
+            ("length_scale", *bridge.LENGTH_SCALE_RANGE),
+            ("time_scale", *bridge.TIME_SCALE_RANGE),
         ):
             check_range(_option(name), getattr(self, name), lo, hi)
         bridge.check_goal_width(_option("goal_width"), self.goal_width)
