@@ -42,8 +42,14 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str =
     """Evaluate against ``opponent`` every ``eval_every`` iterations and stop once ``budget_s`` seconds of training
     have run."""
 
+    trained = []  # the run's training seconds so far: read once from metrics.jsonl, then summed per iteration
+
     def hook(run_dir: Path, iteration: int, state, scalars: dict) -> None:
-        train_s = sum(m["perf/iteration_s"] for m in read_metrics(run_dir))
+        if trained:
+            trained[0] += scalars["perf/iteration_s"]
+        else:  # the runner has written this iteration's line before calling the hooks
+            trained.append(sum(m["perf/iteration_s"] for m in read_metrics(run_dir)))
+        train_s = trained[0]
         stop = train_s >= budget_s
         if iteration % eval_every and not stop:
             return

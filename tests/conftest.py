@@ -44,14 +44,19 @@ def _release_compiled_programs():
         gc.collect()
 
 
-@pytest.fixture
-def helios_bench():
-    """``bench/helios_eval.py`` as a module (the benchmarks are scripts, not a package)."""
+def load_bench(name: str):
+    """``bench/<name>.py`` as a module (the benchmarks are scripts, not a package)."""
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).parents[1] / "bench" / "helios_eval.py"
-    spec = importlib.util.spec_from_file_location("helios_eval", path)
+    path = Path(__file__).parents[1] / "bench" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture
+def helios_bench():
+    """``bench/helios_eval.py`` as a module."""
+    return load_bench("helios_eval")

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -69,3 +70,31 @@ def test_time_to_skill_plot_prints_a_line_per_run_and_a_summary(tmp_path):
     assert lines[0]["reached_target_at_min"] == 2.0 and lines[1]["reached_target_at_min"] is None
     assert lines[-1] == {"figure": [str(tmp_path / "f.png")], "target": 0.8, "runs": 2, "reached_target": 1}
     assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_time_to_skill_hook_sums_the_training_time_once_and_stops_at_the_budget(tmp_path, monkeypatch):
+    """The benchmark's hook reads the run's training seconds once, adds each iteration's, evaluates every
+    ``eval_every`` iterations and at the budget, and then stops the run."""
+    from conftest import load_bench
+
+    bench = load_bench("time_to_skill")
+    run = _run_dir(tmp_path, "a", [])  # 8 iterations of 30 s: 240 s
+    (run / "time_to_skill.jsonl").unlink()
+    reads, saved = [], []
+    real_read = bench.read_metrics
+    monkeypatch.setattr(bench, "read_metrics", lambda d: reads.append(d) or real_read(d))
+    monkeypatch.setattr(bench, "_saved_config", lambda d: type("C", (), {"checkpoint_every": 4})())
+    monkeypatch.setattr(bench, "save_run_checkpoint", lambda d, c, s, it: saved.append(it))
+    monkeypatch.setattr(bench, "evaluate_policy", lambda *a, **k: {
+        "win_rate": 0.5, "win": 1, "draw": 0, "loss": 1, "goals_for": 1, "goals_against": 1})
+    hook = bench.make_hook(eval_every=4, eval_games=2, budget_s=300.0)
+    state = SimpleNamespace(params=None)
+    hook(run, 8, state, {"perf/iteration_s": 30.0})
+    hook(run, 9, state, {"perf/iteration_s": 30.0})
+    with pytest.raises(bench._StopAfter):
+        hook(run, 10, state, {"perf/iteration_s": 30.0})
+    rows = [json.loads(line) for line in (run / "time_to_skill.jsonl").read_text().splitlines()]
+    assert [(r["iteration"], r["train_s"]) for r in rows] == [(8, 240.0), (10, 300.0)]
+    assert len(reads) == 1          # metrics.jsonl is read once, not every iteration
+    assert saved == [10]            # the runner checkpoints multiples of 4; the hook saves the stop's iteration
+
