@@ -6,12 +6,15 @@ bot (or ``--eval-opponent``, e.g. ``formation``) on the full-size field (the hig
 is appended to ``<run-dir>/time_to_skill.jsonl`` together with the training wall time so far (the sum of the
 iterations' times, evaluations excluded). The run is an ordinary training run (checkpoints, metrics,
 TensorBoard), so it can be resumed with ``--resume``. At the end (or with ``--export-only``) the checkpoint with
-the best evaluation is exported, policy only, to ``--export`` (default ``pretrained/3v3``).
+the best evaluation is exported, policy only, to ``--export`` (default ``pretrained/3v3``). With
+``--helios-every N`` the checkpoint of every N-th iteration also plays HELIOS through ``bench/helios_eval.py``
+(``--helios-args``), logged to ``<run-dir>/helios.jsonl``.
 
     nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
     python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it
     python bench/time_to_skill.py --export-only runs/time_to_skill           # export the best so far
     python bench/time_to_skill.py --plot runs/a runs/b --plot-out curves.png # draw runs' curves
+    python bench/time_to_skill.py --run-dir runs/long --hours 3 --helios-every 250   # and play HELIOS
 
 The last line is JSON: ``{"best_win_rate": ..., "best_at_train_s": ..., "reached_80_at_train_s": ..., ...}``.
 """
@@ -21,6 +24,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
+import shlex
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -38,9 +45,48 @@ class _StopAfter(Exception):
     """Raised by the hook to end the run once the wall-time budget is used."""
 
 
-def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str = "bot"):
+HELIOS_BENCH = Path(__file__).with_name("helios_eval.py")
+HELIOS_LOG = "helios.jsonl"
+"""Per HELIOS evaluation (``--helios-every``) one line: the iteration, the training seconds and, per mode, the
+W/D/L and the rest of ``bench/helios_eval.py``'s summary."""
+HELIOS_ARGS = "--lineup 1 7 11 --modes matched --games 5"
+
+
+def helios_row(run_dir: Path, iteration: int, train_s: float, helios_args: str, timeout_s: float = 3600.0) -> dict:
+    """Play the checkpoint of ``iteration`` against HELIOS with ``bench/helios_eval.py`` and its ``helios_args``,
+    append the result to ``<run_dir>/helios.jsonl`` and return it. A failed benchmark gives a row with ``error``
+    (its exit code and the end of its output) and the run goes on."""
+    ckpt = run_dir / ckpt_lib.CHECKPOINT_DIR / ckpt_lib.checkpoint_name(iteration)
+    cmd = [sys.executable, str(HELIOS_BENCH), "--checkpoint", str(ckpt), *shlex.split(helios_args)]
+    t0 = time.perf_counter()
+    row: dict = {"iteration": iteration, "train_s": round(train_s, 1), "args": helios_args}
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        lines = [line for line in out.stdout.splitlines() if line.startswith("{")]
+        if out.returncode or not lines:
+            row["error"] = f"exit code {out.returncode}: {(out.stderr or out.stdout).strip()[-300:]}"
+        else:
+            summary = json.loads(lines[-1])
+            row["modes"] = {m: {k: v for k, v in r.items() if k != "scenarios"} for m, r in summary["modes"].items()}
+    except subprocess.TimeoutExpired:
+        row["error"] = f"timed out after {timeout_s:g} s"
+    row["wall_s"] = round(time.perf_counter() - t0, 1)
+    row["time"] = time.strftime("%Y-%m-%d %H:%M:%S")
+    with open(run_dir / HELIOS_LOG, "a") as f:
+        f.write(json.dumps(row) + "\n")
+    if "error" in row:
+        print(f"[time-to-skill] iteration {iteration}: the HELIOS games failed ({row['error']})", flush=True)
+    for mode, r in row.get("modes", {}).items():
+        print(f"[time-to-skill] iteration {iteration}, {train_s / 60:.1f} min of training: vs HELIOS ({mode}) "
+              f"W/D/L {r['win']:.1f}/{r['draw']:.1f}/{r['loss']:.1f} % of {r['games']} games", flush=True)
+    return row
+
+
+def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str = "bot", helios_every: int = 0,
+              helios_args: str = HELIOS_ARGS):
     """Evaluate against ``opponent`` every ``eval_every`` iterations and stop once ``budget_s`` seconds of training
-    have run."""
+    have run; every ``helios_every`` iterations (a multiple of ``eval_every``; 0: never) also play HELIOS
+    (:func:`helios_row`)."""
 
     trained = []  # the run's training seconds so far: read once from metrics.jsonl, then summed per iteration
 
@@ -68,6 +114,8 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str =
               f"{result['loss']})", flush=True)
         if iteration % config.checkpoint_every:  # the runner did not checkpoint this one
             save_run_checkpoint(run_dir, config, state, iteration)
+        if helios_every and iteration % helios_every == 0:
+            helios_row(run_dir, iteration, train_s, helios_args)
         if stop:
             raise _StopAfter
 
@@ -216,6 +264,12 @@ def main() -> None:
                     help="scripted red team of the training games (TrainConfig.adversary; e.g. bot+formation)")
     ap.add_argument("--eval-opponent", default="bot",
                     help="the evaluations' opponent, a scripted adversary (default bot); it ranks the export")
+    ap.add_argument("--helios-every", type=int, default=0, metavar="N",
+                    help="every N iterations (a multiple of --eval-every; default 0: never) also play HELIOS with "
+                         f"bench/helios_eval.py and log it to <run-dir>/{HELIOS_LOG}; needs MARLADONA_HELIOS_DIR "
+                         "or --helios-dir in --helios-args. Its wall time is not training time")
+    ap.add_argument("--helios-args", default=HELIOS_ARGS,
+                    help=f"bench/helios_eval.py's options for those games (default: {HELIOS_ARGS!r})")
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
     ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
     ap.add_argument("--plot", nargs="+", default=None, metavar="RUN_DIR",
@@ -224,6 +278,16 @@ def main() -> None:
     ap.add_argument("--plot-out", nargs="+", default=["time_to_skill.png"], metavar="FILE",
                     help="the figure's files, the format from each suffix (default time_to_skill.png)")
     args = ap.parse_args()
+    if args.helios_every:
+        if args.helios_every < 0 or args.helios_every % args.eval_every:
+            ap.error(f"--helios-every={args.helios_every}: allowed 0 or a positive multiple of --eval-every "
+                     f"({args.eval_every})")
+        helios_opts = shlex.split(args.helios_args)
+        given = helios_opts[helios_opts.index("--helios-dir") + 1] if "--helios-dir" in helios_opts[:-1] else None
+        helios = given or os.environ.get("MARLADONA_HELIOS_DIR", "")
+        if not (helios and os.path.isfile(os.path.join(helios, "start.sh"))):
+            ap.error(f"--helios-every needs HELIOS: no start.sh in {helios!r}; set MARLADONA_HELIOS_DIR or pass "
+                     "--helios-dir in --helios-args")
     if args.plot:
         plot(args.plot, args.plot_out)
         return
@@ -285,7 +349,8 @@ def main() -> None:
     print(f"time to skill: stops after {args.hours:g} h of training (evaluations excluded); every {args.eval_every} "
           f"iterations {args.eval_games} games against {args.eval_opponent} on the full field", flush=True)
     try:
-        train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0, args.eval_opponent)])
+        train(config, hooks=[make_hook(args.eval_every, args.eval_games, args.hours * 3600.0, args.eval_opponent,
+                                       args.helios_every, args.helios_args)])
     except _StopAfter:
         pass
     print(json.dumps(export_best(run_dir, Path(args.export))))

@@ -98,3 +98,52 @@ def test_time_to_skill_hook_sums_the_training_time_once_and_stops_at_the_budget(
     assert len(reads) == 1          # metrics.jsonl is read once, not every iteration
     assert saved == [10]            # the runner checkpoints multiples of 4; the hook saves the stop's iteration
 
+
+
+def test_time_to_skill_plays_helios_every_n_iterations_and_logs_it(tmp_path, monkeypatch):
+    """``--helios-every``: the hook runs bench/helios_eval.py on the iteration's checkpoint and logs its summary
+    (or its failure, and the run goes on) to helios.jsonl."""
+    import subprocess as sp
+
+    from conftest import load_bench
+
+    bench = load_bench("time_to_skill")
+    run = _run_dir(tmp_path, "a", [])
+    (run / "time_to_skill.jsonl").unlink()
+    calls = []
+    summary = {"modes": {"matched": {"games": 15, "win": 20.0, "draw": 60.0, "loss": 20.0, "decided_win": 50.0,
+                                     "scenarios": {"equal": {}}}}}
+    outcomes = [sp.CompletedProcess([], 0, "[1/15] ...\n" + json.dumps(summary) + "\n", ""),
+                sp.CompletedProcess([], 2, "", "helios_eval: HELIOS not found")]
+    monkeypatch.setattr(bench.subprocess, "run", lambda cmd, **k: calls.append(cmd) or outcomes[len(calls) - 1])
+    monkeypatch.setattr(bench, "_saved_config", lambda d: type("C", (), {"checkpoint_every": 4})())
+    monkeypatch.setattr(bench, "evaluate_policy", lambda *a, **k: {
+        "win_rate": 0.5, "win": 1, "draw": 0, "loss": 1, "goals_for": 1, "goals_against": 1})
+    hook = bench.make_hook(eval_every=4, eval_games=2, budget_s=1e9, helios_every=8, helios_args="--games 5")
+    state = SimpleNamespace(params=None)
+    hook(run, 8, state, {"perf/iteration_s": 30.0})
+    for it in range(9, 17):
+        hook(run, it, state, {"perf/iteration_s": 30.0})   # evaluates the bot at 12 and 16, HELIOS at 16 only
+    assert len(calls) == 2
+    assert calls[0][-4:] == ["--checkpoint", str(run / "checkpoints" / "iter_00000008"), "--games", "5"]
+    rows = [json.loads(line) for line in (run / "helios.jsonl").read_text().splitlines()]
+    assert [(r["iteration"], r["train_s"]) for r in rows] == [(8, 240.0), (16, 480.0)]
+    assert rows[0]["modes"] == {"matched": {"games": 15, "win": 20.0, "draw": 60.0, "loss": 20.0,
+                                            "decided_win": 50.0}}
+    assert "modes" not in rows[1] and rows[1]["error"].startswith("exit code 2: helios_eval: HELIOS not found")
+    assert len((run / "time_to_skill.jsonl").read_text().splitlines()) == 3
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--helios-every", "30"], "--helios-every=30: allowed 0 or a positive multiple of --eval-every (25)"),
+    (["--helios-every", "50", "--helios-args", "--helios-dir /nonexistent"], "--helios-every needs HELIOS"),
+])
+def test_time_to_skill_refuses_bad_helios_options_before_training(argv, message, monkeypatch, capsys):
+    from conftest import load_bench
+
+    bench = load_bench("time_to_skill")
+    monkeypatch.setattr(sys, "argv", ["time_to_skill.py", *argv])
+    monkeypatch.delenv("MARLADONA_HELIOS_DIR", raising=False)
+    with pytest.raises(SystemExit) as e:
+        bench.main()
+    assert e.value.code == 2 and message in capsys.readouterr().err
