@@ -38,7 +38,7 @@ from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train.config import StageConfig, TrainConfig
 from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
-from marladona.viz.curves import EVALUATIONS, curve_figure, curve_summary, read_evaluations, run_curve
+from marladona.viz.curves import EVALUATIONS, HELIOS_LOG, curve_figure, curve_summary, read_evaluations, run_curve
 
 
 class _StopAfter(Exception):
@@ -46,9 +46,6 @@ class _StopAfter(Exception):
 
 
 HELIOS_BENCH = Path(__file__).with_name("helios_eval.py")
-HELIOS_LOG = "helios.jsonl"
-"""Per HELIOS evaluation (``--helios-every``) one line: the iteration, the training seconds and, per mode, the
-W/D/L and the rest of ``bench/helios_eval.py``'s summary."""
 HELIOS_ARGS = "--lineup 1 7 11 --modes matched --games 5"
 
 

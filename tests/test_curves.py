@@ -132,6 +132,15 @@ def test_time_to_skill_plays_helios_every_n_iterations_and_logs_it(tmp_path, mon
                                             "decided_win": 50.0}}
     assert "modes" not in rows[1] and rows[1]["error"].startswith("exit code 2: helios_eval: HELIOS not found")
     assert len((run / "time_to_skill.jsonl").read_text().splitlines()) == 3
+    # the curves read the games that were played (the failed row is left out), and draw and summarise them
+    curve = run_curve(run)
+    assert (curve["helios_mode"], curve["helios_iteration"], curve["helios_win_rate"]) == ("matched", [8], [0.2])
+    assert curve["helios_minutes"] == [4.0] and curve["helios_games"] == [15]
+    summary = curve_summary(curve)
+    assert (summary["helios_best_win_rate"], summary["helios_best_iteration"], summary["helios_evaluations"],
+            summary["helios_last_win_rate"]) == (0.2, 8, 1, 0.2)
+    assert "helios_best_win_rate" not in curve_summary(run_curve(_run_dir(tmp_path, "b", [(4, 0.5)])))
+    assert (tmp_path / "h.png").stat().st_size > 1000 if curve_figure([curve], [tmp_path / "h.png"]) else False
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -1,13 +1,13 @@
 """Training curves of runs against training time: the evaluations of ``bench/time_to_skill.py`` and what the
 curricula and self-play did meanwhile.
 
-* :func:`run_curve` reads a run directory (``metrics.jsonl``, and ``time_to_skill.jsonl`` where the benchmark
-  wrote one) into plain lists: per iteration the training minutes so far (the sum of the iterations' times,
-  evaluations excluded, as the benchmark counts them), the training win rate and the mean field level; per
-  evaluation its win rate; and the minutes at which each curriculum stage began, the self-play buffer grew and
-  the dense rewards were removed.
-* :func:`curve_figure` draws runs side by side: the evaluation win rate with a target line and those events
-  above, the training games' mean field level below.
+* :func:`run_curve` reads a run directory (``metrics.jsonl``, and ``time_to_skill.jsonl`` and ``helios.jsonl``
+  where the benchmark wrote them) into plain lists: per iteration the training minutes so far (the sum of the
+  iterations' times, evaluations excluded, as the benchmark counts them), the training win rate and the mean
+  field level; per evaluation its win rate; per HELIOS evaluation (``--helios-every``) its win rate; and the
+  minutes at which each curriculum stage began, the self-play buffer grew and the dense rewards were removed.
+* :func:`curve_figure` draws runs side by side: the evaluation win rate (and HELIOS's, where played) with a
+  target line and those events above, the training games' mean field level below.
 
 ``python bench/time_to_skill.py --plot RUN_DIR [RUN_DIR ...]`` draws it.
 """
@@ -28,10 +28,33 @@ EVALUATIONS = "time_to_skill.jsonl"
 """The file of a run directory in which ``bench/time_to_skill.py`` appends its evaluations, a JSON line each."""
 
 
+HELIOS_LOG = "helios.jsonl"
+"""The file in which ``bench/time_to_skill.py --helios-every`` appends its games against HELIOS: per line the
+iteration, the training seconds and, per mode, ``bench/helios_eval.py``'s summary (or ``error``)."""
+
+
+def _jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+
+
 def read_evaluations(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
     """The parsed :data:`EVALUATIONS` of a run (empty when it has none)."""
-    path = Path(run_dir) / EVALUATIONS
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
+    return _jsonl(Path(run_dir) / EVALUATIONS)
+
+
+def read_helios(run_dir: str | os.PathLike) -> list[dict[str, Any]]:
+    """The parsed :data:`HELIOS_LOG` of a run (empty when it has none)."""
+    return _jsonl(Path(run_dir) / HELIOS_LOG)
+
+
+def _helios_points(rows: Sequence[dict[str, Any]]) -> tuple[str | None, list[dict[str, Any]]]:
+    """The mode drawn (matched where played, else the first) and its points: iteration, minutes, win rate."""
+    played = [r for r in rows if r.get("modes")]
+    modes = [m for r in played for m in r["modes"]]
+    mode = "matched" if "matched" in modes else (modes[0] if modes else None)
+    return mode, [{"iteration": r["iteration"], "minutes": r["train_s"] / 60.0,
+                   "win_rate": r["modes"][mode]["win"] / 100.0, "games": r["modes"][mode]["games"]}
+                  for r in played if mode in r["modes"]]
 
 
 def run_curve(run_dir: str | os.PathLike, label: str | None = None) -> dict[str, Any]:
@@ -55,6 +78,7 @@ def run_curve(run_dir: str | os.PathLike, label: str | None = None) -> dict[str,
     begins += [(int(stage[k]), float(started[k])) for k in range(1, len(stage)) if stage[k] != stage[k - 1]]
     removed = [float(minutes[k]) for k, m in enumerate(metrics) if m.get("selfplay/dense_removed_now", 0.0) >= 1]
     evals = read_evaluations(run_dir)
+    helios_mode, helios = _helios_points(read_helios(run_dir))
     return {
         "label": label,
         "iteration": iteration.tolist(),
@@ -68,6 +92,11 @@ def run_curve(run_dir: str | os.PathLike, label: str | None = None) -> dict[str,
         "eval_minutes": [e["train_s"] / 60.0 for e in evals],
         "eval_win_rate": [e["win_rate"] for e in evals],
         "eval_opponent": evals[0]["opponent"] if evals else None,
+        "helios_mode": helios_mode,
+        "helios_iteration": [h["iteration"] for h in helios],
+        "helios_minutes": [h["minutes"] for h in helios],
+        "helios_win_rate": [h["win_rate"] for h in helios],
+        "helios_games": [h["games"] for h in helios],
     }
 
 
@@ -86,7 +115,8 @@ def curve_figure(curves: Sequence[dict[str, Any]], paths: Sequence[str | os.Path
     """Draw :func:`run_curve` results to ``paths`` (the format from each suffix, written atomically): above, each
     run's evaluation win rate against training minutes, with a dashed line at ``target``, a tick where each
     curriculum stage began (``S1``, ``S2``, ...), dots where the self-play buffer grew and a cross where the
-    dense rewards went; below, the training games' mean field level (``smooth`` iterations' running mean)."""
+    dense rewards went, and the wins against HELIOS where the run played it (squares, dashed); below, the training
+    games' mean field level (``smooth`` iterations' running mean)."""
     from marladona.viz.topdown import plt, save_figure  # matplotlib, only when a figure is drawn
 
     if not curves:
@@ -102,6 +132,9 @@ def curve_figure(curves: Sequence[dict[str, Any]], paths: Sequence[str | os.Path
         for stage, minute in c["stage_begins"][1:]:
             top.axvline(minute, color=colour, ls=":", lw=0.9)
             top.text(minute, 101 + 4 * k, f"S{stage}", color=colour, fontsize=8, ha="center", va="bottom")
+        if c.get("helios_minutes"):
+            top.plot(c["helios_minutes"], 100 * np.asarray(c["helios_win_rate"], float), "s--", color=colour,
+                     lw=1.0, ms=4, label=f"{c['label']}: vs HELIOS ({c['helios_mode']})")
         if c["added_minutes"]:
             top.plot(c["added_minutes"], [2 + 3 * k] * len(c["added_minutes"]), ".", color=colour, ms=5)
         if c["dense_removed_minutes"] is not None:
@@ -122,12 +155,13 @@ def curve_figure(curves: Sequence[dict[str, Any]], paths: Sequence[str | os.Path
 
 def curve_summary(curve: dict[str, Any], target: float = 0.8) -> dict[str, Any]:
     """One run's figures for a JSON line: its best evaluation (win rate, minute, iteration), the first minute at
-    ``target`` or above (None if never) and the minute each stage began."""
+    ``target`` or above (None if never), the minute each stage began and, where it played HELIOS, its best and
+    last win rate there."""
     wins = curve["eval_win_rate"]
     best = int(np.argmax(wins)) if wins else None
     reached = next((m for m, w in zip(curve["eval_minutes"], wins, strict=True) if w >= target), None)
     removed = curve["dense_removed_minutes"]
-    return {
+    out = {
         "label": curve["label"],
         "evaluations": len(wins),
         "best_win_rate": wins[best] if best is not None else None,
@@ -138,3 +172,10 @@ def curve_summary(curve: dict[str, Any], target: float = 0.8) -> dict[str, Any]:
         "dense_removed_min": None if removed is None else round(removed, 2),
         "minutes": round(curve["minutes"][-1], 2),
     }
+    helios = curve.get("helios_win_rate") or []
+    if helios:
+        best_h = int(np.argmax(helios))
+        out.update(helios_mode=curve["helios_mode"], helios_evaluations=len(helios),
+                   helios_best_win_rate=helios[best_h], helios_best_iteration=curve["helios_iteration"][best_h],
+                   helios_last_win_rate=helios[-1])
+    return out
