@@ -85,19 +85,23 @@ def test_helios_plays_the_roles_of_its_lineup(tmp_path):
     from marladona.viz.replay import load_replay
 
     cmd = f"cd '{HELIOS_DIR}' && ./start.sh -h {{host}} -p {{port}} -P {{coach_port}} -t HELIOS -n {{team_size}}"
-    depth = {}
+    depth, games = {}, 3
     for lineup in ((), (1, 7, 11)):
         out = tmp_path / (",".join(map(str, lineup)) or "default")
-        r = run_sim2d_games(cmd, games=1, team_size=3, half_time_s=20.0, halves=1, end_on_goal=False,
+        r = run_sim2d_games(cmd, games=games, team_size=3, half_time_s=20.0, halves=1, end_on_goal=False,
                             log_dir=str(out), game_timeout_s=600, record_dir=str(out), lineup=lineup,
                             scenario="equal")
-        assert r["client_warnings"] == [] and not r["per_game"][0].get("timed_out")
-        replay = load_replay(out / "game0.json")
-        pose = np.asarray(replay["pose"])  # [T, 6, 3]: blue 0-2, HELIOS 3-5 (defending the goal at +x)
-        depth[lineup] = float(replay["field"]["half_length"] - pose[:, 4:, 0].mean())
+        assert r["client_warnings"] == [] and not any(g.get("timed_out") for g in r["per_game"])
+        per_game = []
+        for i in range(games):
+            replay = load_replay(out / f"game{i}.json")
+            pose = np.asarray(replay["pose"])  # [T, 6, 3]: blue 0-2, HELIOS 3-5 (defending the goal at +x)
+            per_game.append(float(replay["field"]["half_length"] - pose[:, 4:, 0].mean()))
+        depth[lineup] = float(np.mean(per_game))
     print(depth)
-    # mean distance of the field players from HELIOS's goal line, m at our scale (one run: 3.32 with the centre
-    # backs, 3.90 with the lineup; 10 s games: 2.67-2.78 and 2.93-3.22 over three runs)
+    # mean distance of the field players from HELIOS's goal line over 3 games, m at our scale. HELIOS is not
+    # seeded, and single 20 s games overlapped (seen: centre backs 2.31-3.32, the line-up 2.69-3.90; means of 3
+    # games: 2.93-3.06 against 3.25-3.41)
     assert depth[(1, 7, 11)] > depth[()] + 0.15
 
 
