@@ -41,7 +41,9 @@ import time
 MODES = ("native", "matched")
 
 
-def _helios_dir(arg: str | None) -> str | None:
+def helios_dir(arg: str | None) -> str | None:
+    """``arg`` or ``$MARLADONA_HELIOS_DIR`` where it is a built helios-base directory (``start.sh`` and
+    ``sample_player``), else None."""
     d = arg or os.environ.get("MARLADONA_HELIOS_DIR", "")
     ok = d and os.path.isfile(os.path.join(d, "start.sh")) and os.path.isfile(os.path.join(d, "sample_player"))
     return d if ok else None
@@ -149,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
     if not modes or any(m not in MODES for m in modes):
         ap.error(f"--modes={a.modes!r}: allowed a list of {', '.join(MODES)}")
-    helios = _helios_dir(a.helios_dir)
+    helios = helios_dir(a.helios_dir)
     if helios is None:
         print("helios_eval: HELIOS not found: set MARLADONA_HELIOS_DIR (or --helios-dir) to a built helios-base "
               "directory holding start.sh and sample_player", file=sys.stderr)

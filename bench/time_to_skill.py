@@ -23,8 +23,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
 import json
-import os
 import shlex
 import subprocess
 import sys
@@ -47,6 +47,14 @@ class _StopAfter(Exception):
 
 HELIOS_BENCH = Path(__file__).with_name("helios_eval.py")
 HELIOS_ARGS = "--lineup 1 7 11 --modes matched --games 5"
+
+
+def _helios_bench():
+    """``bench/helios_eval.py`` as a module (the benchmarks are scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location("helios_eval", HELIOS_BENCH)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def helios_row(run_dir: Path, iteration: int, train_s: float, helios_args: str, timeout_s: float = 3600.0) -> dict:
@@ -85,14 +93,14 @@ def make_hook(eval_every: int, eval_games: int, budget_s: float, opponent: str =
     have run; every ``helios_every`` iterations (a multiple of ``eval_every``; 0: never) also play HELIOS
     (:func:`helios_row`)."""
 
-    trained = []  # the run's training seconds so far: read once from metrics.jsonl, then summed per iteration
+    train_s = None  # the run's training seconds so far: read once from metrics.jsonl, then summed per iteration
 
     def hook(run_dir: Path, iteration: int, state, scalars: dict) -> None:
-        if trained:
-            trained[0] += scalars["perf/iteration_s"]
-        else:  # the runner has written this iteration's line before calling the hooks
-            trained.append(sum(m["perf/iteration_s"] for m in read_metrics(run_dir)))
-        train_s = trained[0]
+        nonlocal train_s
+        if train_s is None:  # the runner has written this iteration's line before calling the hooks
+            train_s = sum(m["perf/iteration_s"] for m in read_metrics(run_dir))
+        else:
+            train_s += scalars["perf/iteration_s"]
         stop = train_s >= budget_s
         if iteration % eval_every and not stop:
             return
@@ -279,12 +287,11 @@ def main() -> None:
         if args.helios_every < 0 or args.helios_every % args.eval_every:
             ap.error(f"--helios-every={args.helios_every}: allowed 0 or a positive multiple of --eval-every "
                      f"({args.eval_every})")
-        helios_opts = shlex.split(args.helios_args)
-        given = helios_opts[helios_opts.index("--helios-dir") + 1] if "--helios-dir" in helios_opts[:-1] else None
-        helios = given or os.environ.get("MARLADONA_HELIOS_DIR", "")
-        if not (helios and os.path.isfile(os.path.join(helios, "start.sh"))):
-            ap.error(f"--helios-every needs HELIOS: no start.sh in {helios!r}; set MARLADONA_HELIOS_DIR or pass "
-                     "--helios-dir in --helios-args")
+        opts = shlex.split(args.helios_args)
+        given = opts[opts.index("--helios-dir") + 1] if "--helios-dir" in opts[:-1] else None
+        if _helios_bench().helios_dir(given) is None:  # the HELIOS benchmark's own check
+            ap.error("--helios-every needs HELIOS: set MARLADONA_HELIOS_DIR (or --helios-dir in --helios-args) to "
+                     "a built helios-base directory holding start.sh and sample_player")
     if args.plot:
         plot(args.plot, args.plot_out)
         return

@@ -99,7 +99,6 @@ def test_time_to_skill_hook_sums_the_training_time_once_and_stops_at_the_budget(
     assert saved == [10]            # the runner checkpoints multiples of 4; the hook saves the stop's iteration
 
 
-
 def test_time_to_skill_plays_helios_every_n_iterations_and_logs_it(tmp_path, monkeypatch):
     """``--helios-every``: the hook runs bench/helios_eval.py on the iteration's checkpoint and logs its summary
     (or its failure, and the run goes on) to helios.jsonl."""
@@ -140,7 +139,8 @@ def test_time_to_skill_plays_helios_every_n_iterations_and_logs_it(tmp_path, mon
     assert (summary["helios_best_win_rate"], summary["helios_best_iteration"], summary["helios_evaluations"],
             summary["helios_last_win_rate"]) == (0.2, 8, 1, 0.2)
     assert "helios_best_win_rate" not in curve_summary(run_curve(_run_dir(tmp_path, "b", [(4, 0.5)])))
-    assert (tmp_path / "h.png").stat().st_size > 1000 if curve_figure([curve], [tmp_path / "h.png"]) else False
+    assert curve_figure([curve], [tmp_path / "h.png"]) == [str(tmp_path / "h.png")]
+    assert (tmp_path / "h.png").stat().st_size > 1000
 
 
 @pytest.mark.parametrize("argv, message", [
