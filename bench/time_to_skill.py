@@ -13,6 +13,8 @@ the best evaluation is exported, policy only, to ``--export`` (default ``pretrai
     nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
     python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it
     python bench/time_to_skill.py --export-only runs/time_to_skill           # export the best so far
+    python bench/time_to_skill.py --export-only runs/a --pack packed/a       # pack it to move it elsewhere
+    python bench/time_to_skill.py --resume packed/a --run-dir runs/a --hours 4   # and continue it there
     python bench/time_to_skill.py --plot runs/a runs/b --plot-out curves.png # draw runs' curves
     python bench/time_to_skill.py --run-dir runs/long --hours 3 --helios-every 250   # and play HELIOS
 
@@ -37,7 +39,14 @@ from marladona.evaluate.games import evaluate_policy
 from marladona.sim2d.bridge import Scales
 from marladona.train import checkpoint as ckpt_lib
 from marladona.train.config import StageConfig, TrainConfig
-from marladona.train.runner import load_run_config, read_metrics, save_run_checkpoint, train
+from marladona.train.runner import (
+    load_run_config,
+    pack_run,
+    read_metrics,
+    restore_run,
+    save_run_checkpoint,
+    train,
+)
 from marladona.viz.curves import EVALUATIONS, HELIOS_LOG, curve_figure, curve_summary, read_evaluations, run_curve
 
 
@@ -164,6 +173,14 @@ def export_best(run_dir: Path, export: Path) -> dict:
     return summary
 
 
+def finish(run_dir: Path, export: Path, pack: str | None) -> dict:
+    """:func:`export_best`, and with ``pack`` the run packed there (``packed``: its path)."""
+    summary = export_best(run_dir, export)
+    if pack:
+        summary["packed"] = str(pack_run(run_dir, pack, logs=(EVALUATIONS, HELIOS_LOG)))
+    return summary
+
+
 def _kl_target(text: str) -> float | None:
     """``--sparse-desired-kl``'s value: a positive number, or 'none'."""
     if text.lower() == "none":
@@ -191,7 +208,9 @@ def plot(run_dirs: list[str], out: list[str], target: float = 0.8) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--run-dir", default="runs/time_to_skill")
-    ap.add_argument("--resume", default=None, help="continue this run directory")
+    ap.add_argument("--resume", default=None,
+                    help="continue this run directory, or a run packed with --pack (a checkpoint): then it is "
+                         "rebuilt in --run-dir and continues there")
     ap.add_argument("--hours", type=float, default=2.0, help="training wall-time budget (evaluations excluded)")
     ap.add_argument("--num-envs", type=int, default=TrainConfig().num_envs)
     ap.add_argument("--seed", type=int, default=0)
@@ -277,6 +296,11 @@ def main() -> None:
                     help=f"bench/helios_eval.py's options for those games (default: {HELIOS_ARGS!r})")
     ap.add_argument("--export", default="pretrained/3v3", help="where the best policy is exported")
     ap.add_argument("--export-only", default=None, metavar="RUN_DIR", help="only export the best of a run")
+    ap.add_argument("--pack", default=None, metavar="DIR",
+                    help="at the end (also with --export-only) write the run's newest checkpoint with its train "
+                         f"state and history ({EVALUATIONS}, {HELIOS_LOG}, the clock of metrics.jsonl) to DIR "
+                         "(marladona.train.runner.pack_run), a few MB: --resume DIR --run-dir NEW continues the "
+                         "run exactly on another machine")
     ap.add_argument("--plot", nargs="+", default=None, metavar="RUN_DIR",
                     help="only draw these runs' curves (marladona.viz.curves) to --plot-out and print a JSON line "
                          "per run and a summary line")
@@ -298,7 +322,7 @@ def main() -> None:
     if args.devices != 1:
         par.use_host_devices(args.devices or None)  # XLA CPU devices, before JAX's first computation
     if args.export_only:
-        print(json.dumps(export_best(Path(args.export_only), Path(args.export))))
+        print(json.dumps(finish(Path(args.export_only), Path(args.export), args.pack)))
         return
     stage_config = dataclasses.replace(TrainConfig().stages, trigger_win_rate=args.trigger_win_rate,
                                        max_iterations=args.stage_max_iterations)
@@ -346,9 +370,16 @@ def main() -> None:
                          stages=stage_config,
                          selfplay=selfplay,
                          checkpoint_every=args.eval_every, keep_checkpoints=0, progress=False)
-    if args.resume:
-        config = dataclasses.replace(_saved_config(Path(args.resume)), resume=args.resume, iterations=10**7)
-    run_dir = Path(args.resume or args.run_dir)
+    resume = args.resume
+    if resume and ckpt_lib.is_checkpoint(resume):  # a packed run: rebuild it in --run-dir
+        try:
+            resume = str(restore_run(resume, args.run_dir))
+        except (OSError, ValueError) as e:
+            ap.error(f"--resume {args.resume}: {e}")
+        print(f"time to skill: {args.resume} restored into {resume}", flush=True)
+    if resume:
+        config = dataclasses.replace(_saved_config(Path(resume)), resume=resume, iterations=10**7)
+    run_dir = Path(resume or args.run_dir)
     # the run's own start line counts to an iteration limit this benchmark never reaches: say when it stops
     print(f"time to skill: stops after {args.hours:g} h of training (evaluations excluded); every {args.eval_every} "
           f"iterations {args.eval_games} games against {args.eval_opponent} on the full field", flush=True)
@@ -357,7 +388,7 @@ def main() -> None:
                                        args.helios_every, args.helios_args)])
     except _StopAfter:
         pass
-    print(json.dumps(export_best(run_dir, Path(args.export))))
+    print(json.dumps(finish(run_dir, Path(args.export), args.pack)))
 
 
 if __name__ == "__main__":

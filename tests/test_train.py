@@ -430,3 +430,106 @@ def test_a_run_says_what_it_does_before_the_first_compile(tmp_path, capsys):
     out = capsys.readouterr().out.splitlines()
     assert out[0].startswith(f"training into {tmp_path / 'r'}: iterations 1-1,")
     assert out[1].startswith("iteration 1/1 ")
+
+
+def _run_at_iteration_2(runs, dest):
+    """A copy of the run "halves" as it stood at iteration 2 (its metrics and an evaluation log go on to 4)."""
+    import shutil
+
+    root, _, _ = runs
+    shutil.copytree(root / "halves", dest)
+    shutil.rmtree(dest / "checkpoints" / "iter_00000004")
+    (dest / "time_to_skill.jsonl").write_text("".join(
+        json.dumps({"iteration": i, "train_s": 10.0 * i, "win_rate": 0.1 * i, "loss": 0}) + "\n" for i in (1, 2, 4)))
+    return dest
+
+
+def test_a_packed_run_continues_exactly_in_a_new_run_directory(runs, tmp_path):
+    """pack_run writes the newest checkpoint with its train state and the run's history up to its iteration;
+    restore_run rebuilds a run directory from it that resumes to the same result as the run never stopped."""
+    from marladona.train.runner import CARRIED_METRICS, pack_run, restore_run
+
+    root, straight, _ = runs
+    run = _run_at_iteration_2(runs, tmp_path / "at2")
+    packed = pack_run(run, tmp_path / "packed", logs=("time_to_skill.jsonl", "absent.jsonl"))
+    assert sorted(p.name for p in packed.iterdir()) == ["checkpoint.json", "metrics.jsonl", "policy.msgpack",
+                                                         "time_to_skill.jsonl", "train_state.msgpack"]
+    for name in ("policy.msgpack", "train_state.msgpack"):  # byte for byte
+        assert (packed / name).read_bytes() == (run / "checkpoints" / "iter_00000002" / name).read_bytes()
+    meta = ckpt_lib.read_meta(packed)
+    assert meta["iteration"] == 2 and meta["config"]["run_dir"] is None and meta["config"]["resume"] is None
+    carried = [json.loads(line) for line in (packed / "metrics.jsonl").read_text().splitlines()]
+    assert [m["train/iteration"] for m in carried] == [1, 2]           # the lines after iteration 2 are left out
+    assert all(set(m) <= set(CARRIED_METRICS) and "perf/iteration_s" in m for m in carried)
+    assert [json.loads(line)["iteration"] for line in (packed / "time_to_skill.jsonl").read_text().splitlines()] \
+        == [1, 2]
+    # it plays as any checkpoint
+    assert _leaves_equal(marladona.load_checkpoint(packed).params,
+                         marladona.load_checkpoint(run / "checkpoints" / "iter_00000002").params)
+
+    new = restore_run(packed, tmp_path / "moved")
+    at2 = ckpt_lib.load_checkpoint(run / "checkpoints" / "iter_00000002").config
+    assert load_run_config(new) == dataclasses.replace(at2, run_dir=str(new), resume=None)
+    assert [p.name for p in ckpt_lib.list_checkpoints(new)] == ["iter_00000002"]
+    assert (new / "time_to_skill.jsonl").read_text() == (packed / "time_to_skill.jsonl").read_text()
+    resumed, _ = train(dataclasses.replace(load_run_config(new), resume=str(new), iterations=4))
+    assert int(resumed.iteration) == 4
+    for field in ("params", "opt_state", "env_state", "key", "task"):
+        assert _leaves_equal(getattr(straight, field), getattr(resumed, field)), field
+    assert [m["train/iteration"] for m in read_metrics(new)] == [1, 2, 3, 4]
+
+    # refusals, each leaving things as they were
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        restore_run(packed, new)
+    policy_only = ckpt_lib.save_checkpoint(tmp_path / "policy_only", straight.params, TINY, 4)
+    with pytest.raises(FileNotFoundError, match="cannot be resumed"):
+        restore_run(policy_only, tmp_path / "never")
+    assert not (tmp_path / "never").exists()
+    ckpt_lib.save_checkpoint(tmp_path / "bare" / "checkpoints" / "iter_00000001", straight.params, TINY, 1)
+    with pytest.raises(FileNotFoundError, match="no train state"):
+        pack_run(tmp_path / "bare", tmp_path / "p2")
+    with pytest.raises(FileNotFoundError, match="no checkpoints"):
+        pack_run(tmp_path / "never", tmp_path / "p2")
+    (run / "bad.jsonl").write_text('{"no_iteration": 1}\n')
+    with pytest.raises(ValueError, match="line 1 has no iteration"):
+        pack_run(run, tmp_path / "p2", logs=("bad.jsonl",))
+    assert not (tmp_path / "p2").exists()
+
+
+@pytest.mark.parametrize("name", ["policy.msgpack", "checkpoint.json", "train_state.msgpack", "../x", "a/b",
+                                  ".hidden"])
+def test_checkpoint_files_may_not_replace_its_own_or_leave_it(name, tmp_path, runs):
+    _, straight, _ = runs
+    with pytest.raises(ValueError, match="files may not name"):
+        ckpt_lib.save_checkpoint(tmp_path / "ck", straight.params, TINY, 1, files={name: b"x"})
+    assert not (tmp_path / "ck").exists()
+
+
+def test_cli_and_time_to_skill_continue_a_packed_run(runs, tmp_path, capsys):
+    """`marladona train --resume PACKED --run-dir NEW` restores and resumes; without --run-dir it is refused.
+    time_to_skill's finish exports the best evaluation and packs the run."""
+    from conftest import load_bench
+
+    run = _run_at_iteration_2(runs, tmp_path / "at2")
+    bench = load_bench("time_to_skill")
+    summary = bench.finish(run, tmp_path / "best", str(tmp_path / "packed"))
+    assert summary["packed"] == str(tmp_path / "packed") and summary["exported_iteration"] == 2
+    assert ckpt_lib.has_train_state(tmp_path / "packed") and not ckpt_lib.has_train_state(tmp_path / "best")
+    assert "packed" not in bench.finish(run, tmp_path / "best", None)
+
+    # marladona pack writes the same checkpoint (the default logs: the benchmark's)
+    assert cli.main(["pack", str(run), str(tmp_path / "cli_packed")]) == 0
+    assert "--resume" in capsys.readouterr().out
+    for name in ("train_state.msgpack", "metrics.jsonl", "time_to_skill.jsonl"):
+        assert (tmp_path / "cli_packed" / name).read_bytes() == (tmp_path / "packed" / name).read_bytes()
+    assert cli.main(["pack", str(tmp_path / "nothing"), str(tmp_path / "p")]) == 2
+    assert "holds no checkpoints" in capsys.readouterr().err
+
+    assert cli.main(["train", "--resume", str(tmp_path / "packed")]) == 2
+    assert "--run-dir names the new run directory" in capsys.readouterr().err
+    new = tmp_path / "moved"
+    assert cli.main(["train", "--resume", str(tmp_path / "packed"), "--run-dir", str(new), "--iterations", "3",
+                     "--no-progress"]) == 0
+    assert "restored into" in capsys.readouterr().err
+    assert [p.name for p in ckpt_lib.list_checkpoints(new)] == ["iter_00000002", "iter_00000003"]
+    assert load_run_config(new).resume == str(new)

@@ -1,4 +1,4 @@
-"""``marladona <command>``: train, evaluate, render, value-map, league, analyse, demo, serve-sim2d, export.
+"""``marladona <command>``: train, pack, evaluate, render, value-map, league, analyse, demo, serve-sim2d, export.
 
 ``marladona train``, ``evaluate`` and ``demo`` are generated from their config dataclasses (tyro), so every
 option is documented in ``--help``.
@@ -21,6 +21,7 @@ USAGE = """usage: marladona <command> [options]
 
 commands:
   train        train the blue team with PPO (marladona train --help)
+  pack         write a run's newest checkpoint with its train state and history, to continue it elsewhere
   evaluate     play deterministic games of a checkpoint: scenarios x adversaries, table and figure
   render       draw one game of a checkpoint: trajectories, frames, GIF/MP4, replay viewer, rcg log
   value-map    heat maps of the critic's value over the ball's and an agent's position
@@ -113,28 +114,37 @@ class EvaluateArgs:
 @dataclasses.dataclass(frozen=True)
 class _ResumeOption:
     resume: str | None = None
+    run_dir: str | None = None
 
 
 def _train(argv: list[str]) -> int:
     import tyro
 
     from marladona.parallel import use_host_devices
+    from marladona.train import checkpoint as ckpt_lib
     from marladona.train.config import TrainConfig
-    from marladona.train.runner import load_run_config, resolve_config, train
+    from marladona.train.runner import load_run_config, resolve_config, restore_run, train
 
     # --resume RUN first: the run's saved config is the default of every other option, so that the options
     # given on the command line replace its values (and are refused below when they may not change).
     found, _ = tyro.cli(_ResumeOption, args=argv, prog="marladona train", return_unknown_args=True,
                         add_help=False)
-    default = TrainConfig()
-    if found.resume is not None:
+    default, resume = TrainConfig(), found.resume
+    if resume is not None:
         try:
-            default = load_run_config(found.resume)
+            if ckpt_lib.is_checkpoint(resume):  # a packed run (runner.pack_run): continue it in --run-dir
+                if found.run_dir is None:
+                    raise ValueError("it is a checkpoint: --run-dir names the new run directory that continues it")
+                resume = str(restore_run(resume, found.run_dir))
+                print(f"marladona train: {found.resume} restored into {resume}", file=sys.stderr)
+            default = load_run_config(resume)
         except (OSError, ValueError) as e:
             print(f"marladona train: --resume {found.resume}: {e}", file=sys.stderr)
             return 2
     config = tyro.cli(TrainConfig, args=argv, default=default, prog="marladona train",
                       description="Train the blue team with PPO against an adversary (red).")
+    if resume is not None:
+        config = dataclasses.replace(config, resume=resume)
     if config.devices != 1:
         try:  # on a CPU: as many XLA devices as asked for, or one per core (before JAX's first computation)
             use_host_devices(config.devices or None)
@@ -147,6 +157,37 @@ def _train(argv: list[str]) -> int:
         return 2
     _, run_dir = train(config)
     print(f"run directory: {run_dir}")
+    return 0
+
+
+@dataclasses.dataclass(frozen=True)
+class PackArgs:
+    """Write a run's newest checkpoint, with its train state and its history up to that iteration, to one
+    checkpoint directory (a few MB) that plays as any checkpoint and continues the run exactly elsewhere:
+    ``marladona train --resume DEST --run-dir NEW``."""
+
+    run_dir: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="RUN_DIR")]
+    """The run directory to pack."""
+    dest: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="DEST")]
+    """The checkpoint directory to write (an existing checkpoint there is replaced)."""
+    logs: Annotated[tuple[str, ...] | None, tyro.conf.arg(metavar="NAME [NAME ...]")] = None
+    """JSON-lines files of the run directory to carry (each line with an ``iteration``), where present; default:
+    the evaluation logs of ``bench/time_to_skill.py`` (``viz.curves.EVALUATIONS`` and ``HELIOS_LOG``).
+    ``metrics.jsonl`` is always carried, thinned to ``runner.CARRIED_METRICS``."""
+
+
+def _pack(argv: list[str]) -> int:
+    from marladona.train.runner import pack_run
+    from marladona.viz.curves import EVALUATIONS, HELIOS_LOG
+
+    args = tyro.cli(PackArgs, args=argv, prog="marladona pack")
+    try:
+        dest = pack_run(args.run_dir, args.dest, logs=(EVALUATIONS, HELIOS_LOG) if args.logs is None else args.logs)
+    except (OSError, ValueError) as e:
+        print(f"marladona pack: {e}", file=sys.stderr)
+        return 2
+    print(f"marladona pack: {args.run_dir} packed into {dest} ({', '.join(sorted(p.name for p in dest.iterdir()))});"
+          f" continue it with: marladona train --resume {dest} --run-dir NEW_RUN_DIR")
     return 0
 
 
@@ -385,6 +426,8 @@ def main(argv: list[str] | None = None) -> int:
     command, rest = argv[0], argv[1:]
     if command == "train":
         return _train(rest)
+    if command == "pack":
+        return _pack(rest)
     if command == "evaluate":
         return _evaluate(rest)
     if command in EVALUATION_COMMANDS:

@@ -75,12 +75,37 @@ def _to_host(tree: Any) -> Any:
 
 
 def save_checkpoint(path: str | os.PathLike, params: Any, config: TrainConfig, iteration: int,
-                    train_state: Any | None = None) -> Path:
-    """Write a checkpoint directory at ``path`` and return its path.
+                    train_state: Any | None = None, files: dict[str, bytes] | None = None) -> Path:
+    """Write a checkpoint directory at ``path`` and return its path; ``files`` (name: contents) are written into
+    it with the rest, in the same atomic step.
 
     An existing checkpoint there is replaced; files of its own that are not the checkpoint's (a README, say) are
-    kept. Any other existing path is refused: a run directory or a folder of other files is never deleted."""
-    path = Path(path)
+    kept, unless ``files`` names them. Any other existing path is refused: a run directory or a folder of other
+    files is never deleted."""
+    blobs = {_POLICY: serialization.to_bytes(_to_host(params))}
+    if train_state is not None:
+        blobs[_STATE] = serialization.to_bytes(_to_host(train_state))
+    meta = {"format": FORMAT_VERSION, "iteration": int(iteration), "config": config_to_dict(config)}
+    return _write_checkpoint(Path(path), blobs, meta, dict(files or {}))
+
+
+def copy_checkpoint(src: str | os.PathLike, dest: str | os.PathLike, run_dir: str | None = None,
+                    files: dict[str, bytes] | None = None) -> Path:
+    """Copy the checkpoint ``src`` to ``dest`` as :func:`save_checkpoint` writes one: its parameters and train
+    state byte for byte and its format kept (an older one is read through the migrations as before), its config's
+    ``run_dir`` set to ``run_dir`` and ``resume`` cleared, ``files`` beside them. Returns ``dest``."""
+    src = resolve_checkpoint(src)
+    meta = read_meta(src)
+    meta["config"] = {**meta["config"], "run_dir": run_dir, "resume": None}
+    blobs = {name: (src / name).read_bytes() for name in (_POLICY, _STATE) if (src / name).is_file()}
+    return _write_checkpoint(Path(dest), blobs, meta, dict(files or {}))
+
+
+def _write_checkpoint(path: Path, blobs: dict[str, bytes], meta: dict[str, Any], files: dict[str, bytes]) -> Path:
+    for name in files:
+        if name in (_POLICY, _STATE, _META) or Path(name).name != name or name.startswith("."):
+            raise ValueError(f"save_checkpoint: files may not name {name!r} (a plain file name other than "
+                             f"{_POLICY}, {_STATE} and {_META})")
     if path.exists() and not (path.is_dir() and ((path / _META).is_file() or not any(path.iterdir()))):
         raise FileExistsError(f"save_checkpoint: {path} exists and is not a checkpoint directory (no {_META}); "
                               "refusing to replace it: choose another path")
@@ -90,16 +115,14 @@ def save_checkpoint(path: str | os.PathLike, params: Any, config: TrainConfig, i
         os.chmod(tmp, _DIR_MODE)
         if path.is_dir():  # the old checkpoint's other files stay with the new one
             for f in path.iterdir():
-                if f.name not in (_POLICY, _STATE, _META):
+                if f.name not in (_POLICY, _STATE, _META, *files):
                     (shutil.copytree if f.is_dir() else shutil.copy2)(f, tmp / f.name)
-        (tmp / _POLICY).write_bytes(serialization.to_bytes(_to_host(params)))
-        if train_state is not None:
-            (tmp / _STATE).write_bytes(serialization.to_bytes(_to_host(train_state)))
-        meta = {"format": FORMAT_VERSION, "iteration": int(iteration), "config": config_to_dict(config)}
-        (tmp / _META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
-        for f in (tmp / _POLICY, tmp / _META, *([tmp / _STATE] if train_state is not None else [])):
-            os.chmod(f, _FILE_MODE)
-            with open(f, "rb") as fh:
+        for name, data in {**files, **blobs}.items():
+            (tmp / name).write_bytes(data)
+        (tmp / _META).write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")  # last: marks it complete
+        for name in (*files, *blobs, _META):
+            os.chmod(tmp / name, _FILE_MODE)
+            with open(tmp / name, "rb") as fh:
                 os.fsync(fh.fileno())
         if path.exists():
             shutil.rmtree(path)
@@ -126,13 +149,23 @@ def list_checkpoints(run_dir: str | os.PathLike) -> list[Path]:
 def resolve_checkpoint(path: str | os.PathLike) -> Path:
     """A checkpoint directory from a checkpoint directory or a run directory (its newest checkpoint)."""
     path = Path(path)
-    if (path / _META).is_file():
+    if is_checkpoint(path):
         return path
     found = list_checkpoints(path)
     if found:
         return found[-1]
     raise FileNotFoundError(f"{path} is neither a checkpoint directory (no {_META}) nor a run directory with "
                             f"checkpoints in {CHECKPOINT_DIR}/")
+
+
+def is_checkpoint(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a checkpoint directory (rather than a run directory)."""
+    return (Path(path) / _META).is_file()
+
+
+def has_train_state(path: str | os.PathLike) -> bool:
+    """Whether the checkpoint directory ``path`` holds the train state a resume needs."""
+    return (Path(path) / _STATE).is_file()
 
 
 def read_meta(path: str | os.PathLike) -> dict[str, Any]:
@@ -187,7 +220,7 @@ def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:
     ``jax.eval_shape``); returns ``(state, iteration)``."""
     ckpt = resolve_checkpoint(path)
     meta = read_meta(ckpt)
-    if not (ckpt / _STATE).is_file():
+    if not has_train_state(ckpt):
         raise FileNotFoundError(f"{ckpt} holds only policy parameters (no {_STATE}); it cannot be resumed")
     host_template = jax.tree.map(lambda x: np.zeros(x.shape, x.dtype), template)
     saved = serialization.msgpack_restore((ckpt / _STATE).read_bytes())

@@ -256,7 +256,9 @@ class TrainConfig:
     resume: str | None = None
     """Continue the run in this directory exactly where its latest checkpoint stopped. Its saved config is used;
     only checkpoint_every, iterations, keep_checkpoints and progress may be given other values (other given
-    values must equal the run's)."""
+    values must equal the run's). On the command line it may also name a checkpoint with a train state (a run
+    packed by ``marladona.train.runner.pack_run``, to move it between machines): the run is then rebuilt in
+    ``--run-dir`` (``restore_run``) and continues there."""
     init_from: str | None = None
     """Checkpoint (or run) directory whose policy parameters (actor and critic) start a fresh run instead of
     drawn ones: fine-tuning, e.g. on other physics or with another recipe. Its network and observation shapes

@@ -9,6 +9,10 @@ A run directory holds::
     tb/              TensorBoard event files (the same scalars)
     checkpoints/iter_<N>/   see marladona.train.checkpoint
 
+A run moves to another machine as one packed checkpoint (:func:`pack_run`: the newest checkpoint with its train
+state and the run's history beside it, a few MB) from which :func:`restore_run` rebuilds a run directory that
+resumes exactly (``marladona train --resume PACKED --run-dir NEW``).
+
 Everything a run carries between iterations lives in the jitted :class:`~marladona.train.ppo.TrainState`, so
 resuming from a checkpoint continues the exact same computation.
 """
@@ -400,3 +404,75 @@ def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
 
 
+CARRIED_METRICS = ("train/iteration", "perf/iteration_s", "perf/agent_steps_per_s", "game/win_rate",
+                   "curriculum/stage", "curriculum/field_level", "selfplay/buffer_size", "selfplay/added",
+                   "selfplay/dense_removed_now")
+"""The ``metrics.jsonl`` keys a packed run carries (:func:`pack_run`): the training clock and the columns of
+:func:`marladona.viz.curves.run_curve`."""
+
+
+def _lines_up_to(text: str, iteration: int, where: str) -> list[dict[str, Any]]:
+    """The JSON lines of ``text`` whose ``iteration`` (or ``train/iteration``) is at most ``iteration``."""
+    rows = []
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        row = json.loads(line)
+        at = row.get("iteration", row.get("train/iteration")) if isinstance(row, dict) else None
+        if not isinstance(at, int | float):
+            raise ValueError(f"{where}: line {number} has no iteration (an 'iteration' or 'train/iteration' key)")
+        if at <= iteration:
+            rows.append(row)
+    return rows
+
+
+def _jsonl(rows: list[dict[str, Any]]) -> bytes:
+    return "".join(json.dumps(r) + "\n" for r in rows).encode()
+
+
+def pack_run(run_dir: str | Path, dest: str | Path, logs: Sequence[str] = ()) -> Path:
+    """Write the newest checkpoint of ``run_dir``, with its train state, to the checkpoint directory ``dest``,
+    the run's history up to its iteration beside it: ``metrics.jsonl`` thinned to :data:`CARRIED_METRICS`, and
+    the run directory's JSON-lines files ``logs`` (e.g. a benchmark's evaluations, each line with an
+    ``iteration``). ``dest`` loads, plays and evaluates as any checkpoint; :func:`restore_run` makes a run
+    directory of it that resumes the run exactly. Written atomically; returns ``dest``."""
+    run_dir = Path(run_dir)
+    found = ckpt_lib.list_checkpoints(run_dir)
+    if not found:
+        raise FileNotFoundError(f"pack_run: {run_dir} holds no checkpoints (not a run directory)")
+    ckpt = found[-1]
+    if not ckpt_lib.has_train_state(ckpt):
+        raise FileNotFoundError(f"pack_run: the newest checkpoint {ckpt} holds no train state; it cannot be resumed")
+    iteration = int(ckpt_lib.read_meta(ckpt)["iteration"])
+    files = {}
+    metrics = run_dir / "metrics.jsonl"
+    if metrics.is_file():
+        rows = _lines_up_to(metrics.read_text(), iteration, str(metrics))
+        files["metrics.jsonl"] = _jsonl([{k: m[k] for k in CARRIED_METRICS if k in m} for m in rows])
+    for name in logs:
+        if (run_dir / name).is_file():
+            files[name] = _jsonl(_lines_up_to((run_dir / name).read_text(), iteration, str(run_dir / name)))
+    return ckpt_lib.copy_checkpoint(ckpt, dest, files=files)
+
+
+def restore_run(checkpoint: str | Path, run_dir: str | Path) -> Path:
+    """Make ``run_dir`` a run directory that resumes from ``checkpoint`` (one with a train state, e.g. written by
+    :func:`pack_run`): ``config.json`` (the checkpoint's config, in ``run_dir``), the checkpoint as
+    ``checkpoints/iter_<N>``, and the JSON-lines files beside it (its carried history) with their lines up to
+    iteration N. ``run_dir`` must not hold checkpoints or a ``config.json``. Returns ``run_dir``; resume it with
+    ``train(dataclasses.replace(load_run_config(run_dir), resume=run_dir, iterations=...))``."""
+    checkpoint, run_dir = Path(checkpoint), Path(run_dir)
+    if not ckpt_lib.has_train_state(checkpoint):
+        raise FileNotFoundError(f"{checkpoint} is not a checkpoint with a train state; it cannot be resumed")
+    if ckpt_lib.list_checkpoints(run_dir) or (run_dir / "config.json").exists():
+        raise FileExistsError(f"{run_dir} already holds a run; resume it with --resume {run_dir}, or choose "
+                              "another --run-dir")
+    iteration = int(ckpt_lib.read_meta(checkpoint)["iteration"])
+    config = dataclasses.replace(ckpt_lib.load_checkpoint(checkpoint).config, run_dir=str(run_dir), resume=None)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for log in sorted(checkpoint.glob("*.jsonl")):
+        ckpt_lib.atomic_write_bytes(run_dir / log.name, _jsonl(_lines_up_to(log.read_text(), iteration, str(log))))
+    ckpt_lib.copy_checkpoint(checkpoint, run_dir / ckpt_lib.CHECKPOINT_DIR / ckpt_lib.checkpoint_name(iteration),
+                             run_dir=str(run_dir))
+    ckpt_lib.atomic_write_json(run_dir / "config.json", migrations.config_record(config_to_dict(config)))
+    return run_dir
