@@ -358,6 +358,35 @@ def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
     assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
 
 
+def test_the_shipped_packed_run_restores_and_its_train_state_loads(tmp_path):
+    """`pretrained/3v3-long` is a packed run: it restores into a run directory whose train state loads under
+    today's code, with its evaluation history up to its iteration."""
+    from pathlib import Path
+
+    from marladona.train.runner import Trainer, restore_run
+    from marladona.viz.curves import read_evaluations
+
+    path = Path(__file__).resolve().parents[1] / "pretrained" / "3v3-long"
+    iteration = ckpt_lib.read_meta(path)["iteration"]
+    run = restore_run(path, tmp_path / "run")
+    config = load_run_config(run)
+    assert config.run_dir == str(run) and config.env.max_team_size == 3
+    state, at = ckpt_lib.load_train_state(run, Trainer(dataclasses.replace(config, devices=1)).state_template())
+    assert at == int(state.iteration) == iteration
+    evaluations = read_evaluations(run)
+    assert evaluations and max(r["iteration"] for r in evaluations) <= iteration
+    assert [m["train/iteration"] for m in read_metrics(run)] == list(range(1, iteration + 1))
+    # the restore starts no JAX backend, so that `marladona train` can still make the run's CPU devices after it
+    import subprocess
+    import sys
+
+    code = ("import sys; from jax._src import xla_bridge; from marladona.train.runner import restore_run; "
+            "restore_run(sys.argv[1], sys.argv[2]); print(xla_bridge.backends_are_initialized())")
+    out = subprocess.run([sys.executable, "-c", code, str(path), str(tmp_path / "again")], capture_output=True,
+                         text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
 def test_initial_policies_fill_the_buffer_that_red_teams_then_play(runs, tmp_path, capsys):
     """A fresh run's buffer starts with the given checkpoints' actors, in order; the buffer's games play them
     from the first iteration and a resume keeps them."""

@@ -209,10 +209,17 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     ``path`` is a checkpoint directory or a run directory (then its newest checkpoint is used).
     """
     ckpt = resolve_checkpoint(path)
-    meta = read_meta(ckpt)
     params = serialization.msgpack_restore((ckpt / _POLICY).read_bytes())
     params = jax.tree.map(jax.numpy.asarray, params)
-    return Checkpoint(params, migrations.config_from_saved(meta["config"], meta["format"], str(ckpt / _META)))
+    return Checkpoint(params, read_config(ckpt))
+
+
+def read_config(path: str | os.PathLike) -> TrainConfig:
+    """The :class:`TrainConfig` of a checkpoint (or run) directory, read without JAX: a process may still choose
+    its devices after it (``marladona.parallel.use_host_devices``)."""
+    ckpt = resolve_checkpoint(path)
+    meta = read_meta(ckpt)
+    return migrations.config_from_saved(meta["config"], meta["format"], str(ckpt / _META))
 
 
 def load_train_state(path: str | os.PathLike, template: Any) -> tuple[Any, int]:

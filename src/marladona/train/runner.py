@@ -468,7 +468,7 @@ def restore_run(checkpoint: str | Path, run_dir: str | Path) -> Path:
         raise FileExistsError(f"{run_dir} already holds a run; resume it with --resume {run_dir}, or choose "
                               "another --run-dir")
     iteration = int(ckpt_lib.read_meta(checkpoint)["iteration"])
-    config = dataclasses.replace(ckpt_lib.load_checkpoint(checkpoint).config, run_dir=str(run_dir), resume=None)
+    config = dataclasses.replace(ckpt_lib.read_config(checkpoint), run_dir=str(run_dir), resume=None)
     run_dir.mkdir(parents=True, exist_ok=True)
     for log in sorted(checkpoint.glob("*.jsonl")):
         ckpt_lib.atomic_write_bytes(run_dir / log.name, _jsonl(_lines_up_to(log.read_text(), iteration, str(log))))
