@@ -557,8 +557,9 @@ def test_cli_and_time_to_skill_continue_a_packed_run(runs, tmp_path, capsys):
     assert cli.main(["train", "--resume", str(tmp_path / "packed")]) == 2
     assert "--run-dir names the new run directory" in capsys.readouterr().err
     new = tmp_path / "moved"
-    assert cli.main(["train", "--resume", str(tmp_path / "packed"), "--run-dir", str(new), "--iterations", "3",
+    # restored and resumed to the packed iteration (the training itself: the test above, without a compile here)
+    assert cli.main(["train", "--resume", str(tmp_path / "packed"), "--run-dir", str(new), "--iterations", "2",
                      "--no-progress"]) == 0
     assert "restored into" in capsys.readouterr().err
-    assert [p.name for p in ckpt_lib.list_checkpoints(new)] == ["iter_00000002", "iter_00000003"]
-    assert load_run_config(new).resume == str(new)
+    assert [p.name for p in ckpt_lib.list_checkpoints(new)] == ["iter_00000002"]
+    assert load_run_config(new).resume == str(new) and (new / "time_to_skill.jsonl").is_file()
