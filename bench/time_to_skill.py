@@ -47,7 +47,15 @@ from marladona.train.runner import (
     save_run_checkpoint,
     train,
 )
-from marladona.viz.curves import EVALUATIONS, HELIOS_LOG, curve_figure, curve_summary, read_evaluations, run_curve
+from marladona.viz.curves import (
+    EVALUATIONS,
+    HELIOS_LOG,
+    RUN_LOGS,
+    curve_figure,
+    curve_summary,
+    read_evaluations,
+    run_curve,
+)
 
 
 class _StopAfter(Exception):
@@ -177,7 +185,7 @@ def finish(run_dir: Path, export: Path, pack: str | None) -> dict:
     """:func:`export_best`, and with ``pack`` the run packed there (``packed``: its path)."""
     summary = export_best(run_dir, export)
     if pack:
-        summary["packed"] = str(pack_run(run_dir, pack, logs=(EVALUATIONS, HELIOS_LOG)))
+        summary["packed"] = str(pack_run(run_dir, pack, logs=RUN_LOGS))
     return summary
 
 

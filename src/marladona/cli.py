@@ -172,17 +172,17 @@ class PackArgs:
     """The checkpoint directory to write (an existing checkpoint there is replaced)."""
     logs: Annotated[tuple[str, ...] | None, tyro.conf.arg(metavar="NAME [NAME ...]")] = None
     """JSON-lines files of the run directory to carry (each line with an ``iteration``), where present; default:
-    the evaluation logs of ``bench/time_to_skill.py`` (``viz.curves.EVALUATIONS`` and ``HELIOS_LOG``).
+    the evaluation logs of ``bench/time_to_skill.py`` (``viz.curves.RUN_LOGS``).
     ``metrics.jsonl`` is always carried, thinned to ``runner.CARRIED_METRICS``."""
 
 
 def _pack(argv: list[str]) -> int:
     from marladona.train.runner import pack_run
-    from marladona.viz.curves import EVALUATIONS, HELIOS_LOG
+    from marladona.viz.curves import RUN_LOGS
 
     args = tyro.cli(PackArgs, args=argv, prog="marladona pack")
     try:
-        dest = pack_run(args.run_dir, args.dest, logs=(EVALUATIONS, HELIOS_LOG) if args.logs is None else args.logs)
+        dest = pack_run(args.run_dir, args.dest, logs=RUN_LOGS if args.logs is None else args.logs)
     except (OSError, ValueError) as e:
         print(f"marladona pack: {e}", file=sys.stderr)
         return 2

@@ -315,11 +315,8 @@ def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str
 # ---------------------------------------------------------------------------------------------------------
 def _truncate_metrics(path: Path, last_iteration: int) -> None:
     """Drop lines of iterations after ``last_iteration`` (logged after the checkpoint a resume starts from)."""
-    if not path.is_file():
-        return
-    keep = [line for line in path.read_text().splitlines()
-            if line.strip() and json.loads(line)["train/iteration"] <= last_iteration]
-    ckpt_lib.atomic_write_bytes(path, "".join(line + "\n" for line in keep).encode())
+    if path.is_file():
+        ckpt_lib.atomic_write_bytes(path, _jsonl(_lines_up_to(path.read_text(), last_iteration, str(path))))
 
 
 def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainState, Path]:

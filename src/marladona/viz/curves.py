@@ -32,6 +32,9 @@ HELIOS_LOG = "helios.jsonl"
 """The file in which ``bench/time_to_skill.py --helios-every`` appends its games against HELIOS: per line the
 iteration, the training seconds and, per mode, ``bench/helios_eval.py``'s summary (or ``error``)."""
 
+RUN_LOGS = (EVALUATIONS, HELIOS_LOG)
+"""The benchmark's logs that a packed run carries (``marladona pack``, ``runner.pack_run``)."""
+
 
 def _jsonl(path: Path) -> list[dict[str, Any]]:
     return [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.is_file() else []
