@@ -1054,31 +1054,17 @@ class Game:
         blue, red = self.teams.get("r") or "", self.teams.get("l") or ""
         s_blue, s_red = ref.score["r"], ref.score["l"]
         outcome = "win" if s_blue > s_red else "loss" if s_blue < s_red else "draw"
+        counts = ("passes", "ownership_losses", "catches", "tackles", "tackle_hits")
+
+        def team(t: int, name: str, side: str) -> dict:
+            return {"name": name, "side": side, "goals": ref.score[side], "ownership": owned[t] / tot,
+                    **{k: self.stats[k][t] for k in counts}}
+
         return {
             "teams": {"l": red, "r": blue},
             "score": {"l": s_red, "r": s_blue},
-            "blue": {
-                "name": blue,
-                "side": "r",
-                "goals": s_blue,
-                "ownership": owned[BLUE] / tot,
-                "passes": self.stats["passes"][BLUE],
-                "ownership_losses": self.stats["ownership_losses"][BLUE],
-                "catches": self.stats["catches"][BLUE],
-                "tackles": self.stats["tackles"][BLUE],
-                "tackle_hits": self.stats["tackle_hits"][BLUE],
-            },
-            "red": {
-                "name": red,
-                "side": "l",
-                "goals": s_red,
-                "ownership": owned[RED] / tot,
-                "passes": self.stats["passes"][RED],
-                "ownership_losses": self.stats["ownership_losses"][RED],
-                "catches": self.stats["catches"][RED],
-                "tackles": self.stats["tackles"][RED],
-                "tackle_hits": self.stats["tackle_hits"][RED],
-            },
+            "blue": team(BLUE, blue, "r"),
+            "red": team(RED, red, "l"),
             "outcome_blue": outcome,
             "ball_out": self.stats["ball_out"],
             "duration_cycles": ref.time,

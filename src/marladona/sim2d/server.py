@@ -286,23 +286,27 @@ class Sim2DServer:
         if ep.transport is not None:
             ep.transport.sendto(msg.encode("ascii") + b"\0", addr)
 
-    def _on_init(self, ep: _Endpoint, data: bytes, addr) -> None:
-        if len(data) > MAX_DATAGRAM:
+    def _init_exprs(self, ep: _Endpoint, data: bytes, addr, budget) -> list | None:
+        """An init port's datagram as parsed expressions, or None once it is dropped (too long, over ``budget``)
+        or answered with an error (a connected address, not ASCII, not an S-expression)."""
+        if len(data) > MAX_DATAGRAM or not budget.take():
             self.dropped += 1
-            return
-        if not self._init_budget.take():
-            self.dropped += 1
-            return
+            return None
         if addr in self.clients or addr in self._pending:
             self._reply(ep, addr, "(error only_init_allowed_on_init_port)")
-            return
+            return None
         text, _ = _decode(data)
         try:
             if text is None:
                 raise SexpError("not ASCII")
-            exprs = parse_list(text)
+            return parse_list(text)
         except SexpError:
             self._reply(ep, addr, "(error illegal_command_form)")
+            return None
+
+    def _on_init(self, ep: _Endpoint, data: bytes, addr) -> None:
+        exprs = self._init_exprs(ep, data, addr, self._init_budget)
+        if exprs is None:
             return
         if len(exprs) != 1 or not isinstance(exprs[0], list) or not exprs[0]:
             self._reply(ep, addr, "(error illegal_command_form)")
@@ -362,17 +366,10 @@ class Sim2DServer:
         return team, version, goalie
 
     def _on_coach_init(self, ep: _Endpoint, data: bytes, addr) -> None:
-        if len(data) > MAX_DATAGRAM or not self._coach_budget.take():
-            self.dropped += 1
+        exprs = self._init_exprs(ep, data, addr, self._coach_budget)
+        if exprs is None:
             return
-        if addr in self.clients or addr in self._pending:
-            self._reply(ep, addr, "(error only_init_allowed_on_init_port)")
-            return
-        text, _ = _decode(data)
         try:
-            if text is None:
-                raise SexpError("not ASCII")
-            exprs = parse_list(text)
             e = exprs[0] if len(exprs) == 1 else None
             if not isinstance(e, list) or len(e) < 2 or e[0] != "init" or not isinstance(e[1], str):
                 raise SexpError("coach init")
