@@ -346,16 +346,32 @@ def test_cli_evaluate_json(runs, capsys):
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == line
 
 
-def test_shipped_pretrained_checkpoint_loads_and_plays(capsys):
-    """`marladona evaluate --checkpoint pretrained/3v3 --opponent bot` works from a fresh checkout."""
+@pytest.mark.parametrize("name", ["3v3", "3v3-long-best"])
+def test_shipped_pretrained_checkpoint_loads_and_plays(name, capsys):
+    """`marladona evaluate --checkpoint pretrained/NAME --opponent bot` works from a fresh checkout."""
     from pathlib import Path
 
-    path = Path(__file__).resolve().parents[1] / "pretrained" / "3v3"
+    path = Path(__file__).resolve().parents[1] / "pretrained" / name
     params, config = marladona.load_checkpoint(path)
     assert config.env.max_team_size == 3 and jax.tree.leaves(params)
     assert cli.main(["evaluate", "--checkpoint", str(path), "--opponent", "bot", "--games", "4", "--json"]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line["games"] == 4 and line["win"] + line["draw"] + line["loss"] == 4
+
+
+def test_the_shipped_best_policy_is_the_best_evaluation_of_the_shipped_packed_run():
+    """`pretrained/3v3-long-best` is the policy of the best bot evaluation that `pretrained/3v3-long` logged, from
+    the same configuration: repacking the run without exporting its best again fails here."""
+    from pathlib import Path
+
+    from marladona.viz.curves import read_evaluations
+
+    root = Path(__file__).resolve().parents[1] / "pretrained"
+    evaluations = {r["iteration"]: r["win_rate"] for r in read_evaluations(root / "3v3-long")}
+    best = ckpt_lib.read_meta(root / "3v3-long-best")["iteration"]
+    assert best in evaluations and evaluations[best] == max(evaluations.values())
+    assert best <= ckpt_lib.read_meta(root / "3v3-long")["iteration"]
+    assert ckpt_lib.read_config(root / "3v3-long-best").env == ckpt_lib.read_config(root / "3v3-long").env
 
 
 def test_the_shipped_packed_run_restores_and_its_train_state_loads(tmp_path):
