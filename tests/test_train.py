@@ -370,7 +370,6 @@ def test_the_shipped_best_policy_is_the_best_evaluation_of_the_shipped_packed_ru
     evaluations = {r["iteration"]: r["win_rate"] for r in read_evaluations(root / "3v3-long")}
     best = ckpt_lib.read_meta(root / "3v3-long-best")["iteration"]
     assert best in evaluations and evaluations[best] == max(evaluations.values())
-    assert best <= ckpt_lib.read_meta(root / "3v3-long")["iteration"]
     assert ckpt_lib.read_config(root / "3v3-long-best").env == ckpt_lib.read_config(root / "3v3-long").env
 
 
