@@ -20,8 +20,10 @@ line ``{"modes": {"native": {"games", "win", "draw", "loss", "ownership", "oppon
 lost) that we won, in % (none decided: null); ``goal_width`` is the goal played, in Sim2D metres
 (``--goal-width``); ``ball_thirds`` is the share of the play cycles with the ball in our third, the middle
 third and HELIOS's third of the pitch; ``opponent_tackles`` and ``opponent_tackle_hits`` are HELIOS's tackles
-per game, tried and those that moved the ball; ``spread`` is, for us and for HELIOS, the mean distance from a
-player to its nearest teammate over the play cycles, in metres at our scale.
+per game, tried and those that moved the ball; ``client_warnings`` counts the warning lines HELIOS's players
+printed and ``client_warning_lines`` holds the most frequent of them with their counts; ``spread`` is, for us
+and for HELIOS, the mean distance from a player to its nearest teammate over the play cycles, in metres at our
+scale.
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -37,8 +39,10 @@ import json
 import os
 import sys
 import time
+from collections import Counter
 
 MODES = ("native", "matched")
+WARNING_LINES = 5  # distinct HELIOS warning lines kept per mode and scenario
 
 
 def helios_dir(arg: str | None) -> str | None:
@@ -74,6 +78,9 @@ def _stats(per_game: list[dict]) -> dict:
         # mean distance (our metres) from a player to its nearest teammate: how compact each team plays
         "spread": [_mean_spread(per_game, t) for t in (0, 1)],
         "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
+        # what HELIOS warned about: its most frequent distinct warning lines with their counts
+        "client_warning_lines": [[line, k] for line, k in Counter(
+            w for g in per_game for w in g["client_warnings"]).most_common(WARNING_LINES)],
         "timed_out": sum(1 for g in per_game if g.get("timed_out")),
     }
 
@@ -183,7 +190,9 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"[{done}/{total}] {mode} {scen.name} game {i}: MARLadona {g['score']['r']} - "
                       f"{g['score']['l']} HELIOS, ownership {100 * g['blue']['ownership']:.0f} / "
                       f"{100 * g['red']['ownership']:.0f} %, {g['cycles_per_s'] or 0:.0f} cycles/s, "
-                      f"{time.perf_counter() - t0:.0f} s", flush=True)
+                      f"{time.perf_counter() - t0:.0f} s"
+                      + (f", {len(g['client_warnings'])} HELIOS warning lines" if g["client_warnings"] else ""),
+                      flush=True)
     out = {"checkpoint": a.checkpoint, "team_size": a.team_size, "lineup": list(lineup or range(1, a.team_size + 1)),
            **game,
            "games_per_scenario": a.games, "seed": a.seed, "modes": {}}
@@ -205,6 +214,9 @@ def main(argv: list[str] | None = None) -> int:
             print(_row(f"{mode} / {name}", ss))
         print(_row(f"**{mode}**", s))
         out["modes"][mode] = s
+    for mode in modes:
+        for line, k in out["modes"][mode]["client_warning_lines"]:
+            print(f"{mode}: HELIOS warned {k} x: {line}")
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     print(json.dumps(out))
     return 0

@@ -210,6 +210,18 @@ def test_helios_benchmark_counts_the_wins_among_the_decided_games(helios_bench):
     assert (s["opponent_tackles"], s["opponent_tackle_hits"]) == (2.0, 1.0)  # HELIOS's, per game
 
 
+def test_helios_benchmark_reports_what_helios_warned_about(helios_bench):
+    """The benchmark counts HELIOS's warning lines and keeps the most frequent distinct ones with their counts,
+    so that a count in the JSON line can be read."""
+    a, b = "WARNING. no body command.", "world.updateAfterSense: called twice"
+    games = [dict(_game(0, 0), client_warnings=[a, b, a]), dict(_game(1, 0), client_warnings=[a]), _game(0, 0)]
+    s = helios_bench._stats(games)
+    assert s["client_warnings"] == 4 and s["client_warning_lines"] == [[a, 3], [b, 1]]
+    many = [dict(_game(0, 0), client_warnings=[f"warning {k}" for k in range(9)])]
+    assert len(helios_bench._stats(many)["client_warning_lines"]) == helios_bench.WARNING_LINES
+    assert helios_bench._stats([_game(0, 0)])["client_warning_lines"] == []
+
+
 def test_serve_sim2d_options_set_the_scenario_and_the_record(tmp_path):
     from marladona.sim2d.server import parse_args
 
