@@ -21,9 +21,9 @@ lost) that we won, in % (none decided: null); ``goal_width`` is the goal played,
 (``--goal-width``); ``ball_thirds`` is the share of the play cycles with the ball in our third, the middle
 third and HELIOS's third of the pitch; ``opponent_tackles`` and ``opponent_tackle_hits`` are HELIOS's tackles
 per game, tried and those that moved the ball; ``client_warnings`` counts the warning lines HELIOS's players
-printed and ``client_warning_lines`` holds the most frequent of them with their counts; ``spread`` is, for us
-and for HELIOS, the mean distance from a player to its nearest teammate over the play cycles, in metres at our
-scale.
+printed and ``client_warning_lines`` holds the most frequent of them, with the game time left out, and their
+counts; ``spread`` is, for us and for HELIOS, the mean distance from a player to its nearest teammate over the
+play cycles, in metres at our scale.
 
 Needs ``MARLADONA_HELIOS_DIR`` (or ``--helios-dir``): a built helios-base directory with ``start.sh`` and
 ``sample_player``; exits with status 2 naming it otherwise.
@@ -37,12 +37,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from collections import Counter
 
 MODES = ("native", "matched")
 WARNING_LINES = 5  # distinct HELIOS warning lines kept per mode and scenario
+CYCLE_RE = re.compile(r"\[\d+, \d+\]")  # librcsc's game time in its log lines: [cycle, stopped cycles]
 
 
 def helios_dir(arg: str | None) -> str | None:
@@ -78,9 +80,9 @@ def _stats(per_game: list[dict]) -> dict:
         # mean distance (our metres) from a player to its nearest teammate: how compact each team plays
         "spread": [_mean_spread(per_game, t) for t in (0, 1)],
         "client_warnings": sum(len(g["client_warnings"]) for g in per_game),
-        # what HELIOS warned about: its most frequent distinct warning lines with their counts
+        # what HELIOS warned about: its most frequent distinct warning lines (the cycle left out) with their counts
         "client_warning_lines": [[line, k] for line, k in Counter(
-            w for g in per_game for w in g["client_warnings"]).most_common(WARNING_LINES)],
+            CYCLE_RE.sub("[cycle]", w) for g in per_game for w in g["client_warnings"]).most_common(WARNING_LINES)],
         "timed_out": sum(1 for g in per_game if g.get("timed_out")),
     }
 

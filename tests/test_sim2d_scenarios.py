@@ -213,10 +213,12 @@ def test_helios_benchmark_counts_the_wins_among_the_decided_games(helios_bench):
 def test_helios_benchmark_reports_what_helios_warned_about(helios_bench):
     """The benchmark counts HELIOS's warning lines and keeps the most frequent distinct ones with their counts,
     so that a count in the JSON line can be read."""
-    a, b = "WARNING. no body command.", "world.updateAfterSense: called twice"
-    games = [dict(_game(0, 0), client_warnings=[a, b, a]), dict(_game(1, 0), client_warnings=[a]), _game(0, 0)]
-    s = helios_bench._stats(games)
-    assert s["client_warnings"] == 4 and s["client_warning_lines"] == [[a, 3], [b, 1]]
+    a, b = "HELIOS 1: [{}, 0]  WARNING. no body command.", "world.updateAfterSense: called twice"
+    games = [dict(_game(0, 0), client_warnings=[a.format(269), b, a.format(7)]),
+             dict(_game(1, 0), client_warnings=[a.format(224)]), _game(0, 0)]
+    s = helios_bench._stats(games)  # the same warning in other cycles counts as one line
+    no_body = "HELIOS 1: [cycle]  WARNING. no body command."
+    assert s["client_warnings"] == 4 and s["client_warning_lines"] == [[no_body, 3], [b, 1]]
     many = [dict(_game(0, 0), client_warnings=[f"warning {k}" for k in range(9)])]
     assert len(helios_bench._stats(many)["client_warning_lines"]) == helios_bench.WARNING_LINES
     assert helios_bench._stats([_game(0, 0)])["client_warning_lines"] == []
