@@ -8,7 +8,8 @@ iterations' times, evaluations excluded). The run is an ordinary training run (c
 TensorBoard), so it can be resumed with ``--resume``. At the end (or with ``--export-only``) the checkpoint with
 the best evaluation is exported, policy only, to ``--export`` (default ``pretrained/3v3``). With
 ``--helios-every N`` the checkpoint of every N-th iteration also plays HELIOS through ``bench/helios_eval.py``
-(``--helios-args``), logged to ``<run-dir>/helios.jsonl``.
+(``--helios-args``), logged to ``<run-dir>/helios.jsonl``. Ctrl-C or SIGTERM (``kill PID``) ends the run after
+its current iteration with that iteration's checkpoint, and the export (and ``--pack``) still follow.
 
     nohup python bench/time_to_skill.py --run-dir runs/time_to_skill --hours 2 > runs/time_to_skill.log &
     python bench/time_to_skill.py --resume runs/time_to_skill --hours 3      # continue it

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
+import signal
 
 import jax
 import jax.numpy as jnp
@@ -135,6 +137,55 @@ def test_cli_resume_applies_the_given_values(runs, capsys):
     assert load_run_config(run) == dataclasses.replace(saved, resume=run, run_dir=run, progress=False)
     assert cli.main(["train", "--resume", str(root / "nothing")]) == 2
     assert "no config.json" in capsys.readouterr().err
+
+
+def _signal_at(iteration: int, *signals: int):
+    """A hook that sends this process ``signals`` after ``iteration``, recording the iterations it saw."""
+    seen: list[int] = []
+
+    def hook(run_dir, it, state, scalars):
+        seen.append(it)
+        if it == iteration:
+            for s in signals:
+                os.kill(os.getpid(), s)
+
+    return hook, seen
+
+
+def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs):
+    """Ctrl-C (SIGINT) ends the run after the iteration it arrived in, with that iteration's hooks and its
+    checkpoint (none was due: checkpoint_every is 100), and the handlers are restored; the resumed run equals
+    the one that was never stopped."""
+    root, straight, _ = runs
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    hook, seen = _signal_at(2, signal.SIGINT)
+    run = root / "stopped"
+    state, _ = train(dataclasses.replace(TINY, run_dir=str(run), checkpoint_every=100), hooks=[hook])
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert seen == [1, 2] and int(state.iteration) == 2
+    assert [p.name for p in ckpt_lib.list_checkpoints(run)] == ["iter_00000002"]
+    assert [m["train/iteration"] for m in read_metrics(run)] == [1, 2]
+    resumed, _ = train(dataclasses.replace(TINY, resume=str(run), checkpoint_every=100))
+    assert int(resumed.iteration) == 4
+    assert _leaves_equal(straight.params, resumed.params) and _leaves_equal(straight.task, resumed.task)
+
+
+def test_a_second_signal_stops_at_once(tmp_path):
+    """SIGTERM asks for the stop after the iteration; a second signal before it ends raises KeyboardInterrupt at
+    once: the iteration is lost (no checkpoint was due) and the previous handlers come back."""
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    hook, seen = _signal_at(1, signal.SIGTERM, signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt, match="stopped at once"):
+        train(dataclasses.replace(TINY, run_dir=str(tmp_path / "run"), checkpoint_every=100), hooks=[hook])
+    assert seen == [1]
+    assert ckpt_lib.list_checkpoints(tmp_path / "run") == []
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    # Without stop_on_signals the run leaves the handlers alone: the default SIGINT handler interrupts it.
+    hook, seen = _signal_at(1, signal.SIGINT)
+    with pytest.raises(KeyboardInterrupt):
+        train(dataclasses.replace(TINY, run_dir=str(tmp_path / "plain"), checkpoint_every=100), hooks=[hook],
+              stop_on_signals=False)
+    assert seen == [1]
 
 
 def test_checkpoint_round_trip(runs, tmp_path):

@@ -9,6 +9,10 @@ A run directory holds::
     tb/              TensorBoard event files (the same scalars)
     checkpoints/iter_<N>/   see marladona.train.checkpoint
 
+SIGINT (Ctrl-C) and SIGTERM (a scheduler's preemption) stop a run at the end of its current iteration: it writes
+that iteration's checkpoint and returns as if its iterations were done, so ``--resume`` continues it exactly. A
+second signal stops at once and loses the unfinished iteration (:class:`StopSignals`).
+
 A run moves to another machine as one packed checkpoint (:func:`pack_run`: the newest checkpoint with its train
 state and the run's history beside it, a few MB) from which :func:`restore_run` rebuilds a run directory that
 resumes exactly (``marladona train --resume PACKED --run-dir NEW``).
@@ -24,8 +28,11 @@ import dataclasses
 import functools
 import json
 import math
+import os
+import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -312,6 +319,43 @@ def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str
     return events
 
 
+class StopSignals:
+    """While entered, SIGINT and SIGTERM ask the run to stop after its current iteration (``received`` names the
+    signal); a second one restores the previous handlers and raises :class:`KeyboardInterrupt` at once. Outside
+    the main thread (where Python cannot install handlers) it does nothing, and a signal that is ignored stays
+    ignored. The previous handlers come back on exit."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self, enabled: bool = True):
+        self.enabled = enabled and threading.current_thread() is threading.main_thread()
+        self.received: str | None = None
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> StopSignals:
+        if self.enabled:  # a signal the process was started to ignore (nohup ... &: SIGINT) stays ignored
+            self._previous = {s: signal.signal(s, self._handle) for s in self.SIGNALS
+                              if signal.getsignal(s) is not signal.SIG_IGN}
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for s, handler in self._previous.items():
+            signal.signal(s, handler)
+        self._previous = {}
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if self.received is not None:
+            self.__exit__()
+            raise KeyboardInterrupt(f"{name} again: stopped at once, the unfinished iteration is lost")
+        self.received = name
+        try:  # os.write to standard error, not print: a handler may interrupt a print in progress
+            os.write(2, f"\n{name} received: the run stops after the current iteration and writes its checkpoint; "
+                     "send it again to stop at once\n".encode())
+        except OSError:
+            pass
+
+
 # ---------------------------------------------------------------------------------------------------------
 def _truncate_metrics(path: Path, last_iteration: int) -> None:
     """Drop lines of iterations after ``last_iteration`` (logged after the checkpoint a resume starts from)."""
@@ -319,11 +363,14 @@ def _truncate_metrics(path: Path, last_iteration: int) -> None:
         ckpt_lib.atomic_write_bytes(path, _jsonl(_lines_up_to(path.read_text(), last_iteration, str(path))))
 
 
-def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainState, Path]:
+def train(config: TrainConfig, hooks: Sequence[Hook] = (),
+          stop_on_signals: bool = True) -> tuple[ppo.TrainState, Path]:
     """Run (or resume) training as configured; returns the final state and the run directory.
 
     Each hook is called after every iteration (and its checkpoint) as ``hook(run_dir, iteration, state,
-    scalars)``; benchmarks use it for periodic evaluation.
+    scalars)``; benchmarks use it for periodic evaluation. With ``stop_on_signals`` (and in the main thread),
+    SIGINT and SIGTERM end the run after the current iteration and its hooks, with that iteration's checkpoint
+    written (:class:`StopSignals`); the returned state is that iteration's.
     """
     config = resolve_devices(resolve_config(config))
     run_dir = Path(config.run_dir or default_run_dir())
@@ -353,7 +400,7 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
     progress.note(start_line(config, run_dir, start))
     previous = None
     try:
-        with open(run_dir / "metrics.jsonl", "a") as log:
+        with StopSignals(stop_on_signals) as stop, open(run_dir / "metrics.jsonl", "a") as log:
             for iteration in range(start + 1, config.iterations + 1):
                 t0 = time.perf_counter()
                 state, raw = trainer.train_epoch(state, trainer.env_params)
@@ -369,10 +416,18 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = ()) -> tuple[ppo.TrainSta
                 for line in trigger_events(iteration, scalars, previous):
                     progress.note(line)
                 previous = scalars
-                if iteration % config.checkpoint_every == 0 or iteration == config.iterations:
+                saved = iteration % config.checkpoint_every == 0 or iteration == config.iterations
+                if saved:
                     save_run_checkpoint(run_dir, config, state, iteration)
                 for hook in hooks:
                     hook(run_dir, iteration, state, scalars)
+                if stop.received is not None:
+                    here = run_dir / ckpt_lib.CHECKPOINT_DIR / ckpt_lib.checkpoint_name(iteration)
+                    if not saved and not ckpt_lib.is_checkpoint(here):  # a hook may have written it
+                        save_run_checkpoint(run_dir, config, state, iteration)
+                    progress.note(f"iteration {iteration}: stopped on {stop.received}, checkpoint written; "
+                                  f"continue with --resume {run_dir}")
+                    break
     finally:
         progress.close()
         writer.close()
