@@ -142,7 +142,9 @@ def _train(argv: list[str]) -> int:
             print(f"marladona train: --resume {found.resume}: {e}", file=sys.stderr)
             return 2
     config = tyro.cli(TrainConfig, args=argv, default=default, prog="marladona train",
-                      description="Train the blue team with PPO against an adversary (red).")
+                      description="Train the blue team with PPO against an adversary (red). Ctrl-C or SIGTERM "
+                                  "stops the run after its current iteration, with that iteration's "
+                                  "checkpoint; --resume RUN_DIR continues it exactly.")
     if resume is not None:
         config = dataclasses.replace(config, resume=resume)
     if config.devices != 1:
