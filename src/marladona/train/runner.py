@@ -416,14 +416,13 @@ def train(config: TrainConfig, hooks: Sequence[Hook] = (),
                 for line in trigger_events(iteration, scalars, previous):
                     progress.note(line)
                 previous = scalars
-                saved = iteration % config.checkpoint_every == 0 or iteration == config.iterations
-                if saved:
+                if iteration % config.checkpoint_every == 0 or iteration == config.iterations:
                     save_run_checkpoint(run_dir, config, state, iteration)
                 for hook in hooks:
                     hook(run_dir, iteration, state, scalars)
                 if stop.received is not None:
                     here = run_dir / ckpt_lib.CHECKPOINT_DIR / ckpt_lib.checkpoint_name(iteration)
-                    if not saved and not ckpt_lib.is_checkpoint(here):  # a hook may have written it
+                    if not ckpt_lib.is_checkpoint(here):  # unless the schedule or a hook wrote it
                         save_run_checkpoint(run_dir, config, state, iteration)
                     progress.note(f"iteration {iteration}: stopped on {stop.received}, checkpoint written; "
                                   f"continue with --resume {run_dir}")
