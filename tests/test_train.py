@@ -158,7 +158,8 @@ def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs
     the one that was never stopped."""
     root, straight, _ = runs
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
-    hook, seen = _signal_at(2, signal.SIGINT)
+    # SIGINT, then SIGTERM twice as `timeout` sends it (to the process and to its group): still one stop request.
+    hook, seen = _signal_at(2, signal.SIGINT, signal.SIGTERM, signal.SIGTERM)
     run = root / "stopped"
     state, _ = train(dataclasses.replace(TINY, run_dir=str(run), checkpoint_every=100), hooks=[hook])
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
@@ -170,9 +171,12 @@ def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs
     assert _leaves_equal(straight.params, resumed.params) and _leaves_equal(straight.task, resumed.task)
 
 
-def test_a_second_signal_stops_at_once(tmp_path):
-    """SIGTERM asks for the stop after the iteration; a second signal before it ends raises KeyboardInterrupt at
+def test_a_second_ctrl_c_stops_at_once(tmp_path, monkeypatch):
+    """SIGTERM asks for the stop after the iteration; a later SIGINT (Ctrl-C again) raises KeyboardInterrupt at
     once: the iteration is lost (no checkpoint was due) and the previous handlers come back."""
+    from marladona.train.runner import StopSignals
+
+    monkeypatch.setattr(StopSignals, "REPEAT_S", 0.0)  # the SIGINT below comes microseconds after the SIGTERM
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     hook, seen = _signal_at(1, signal.SIGTERM, signal.SIGINT)
     with pytest.raises(KeyboardInterrupt, match="stopped at once"):

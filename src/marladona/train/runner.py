@@ -11,7 +11,7 @@ A run directory holds::
 
 SIGINT (Ctrl-C) and SIGTERM (a scheduler's preemption) stop a run at the end of its current iteration: it writes
 that iteration's checkpoint and returns as if its iterations were done, so ``--resume`` continues it exactly. A
-second signal stops at once and loses the unfinished iteration (:class:`StopSignals`).
+second Ctrl-C stops at once and loses the unfinished iteration (:class:`StopSignals`).
 
 A run moves to another machine as one packed checkpoint (:func:`pack_run`: the newest checkpoint with its train
 state and the run's history beside it, a few MB) from which :func:`restore_run` rebuilds a run directory that
@@ -321,15 +321,20 @@ def trigger_events(iteration: int, scalars: dict[str, float], previous: dict[str
 
 class StopSignals:
     """While entered, SIGINT and SIGTERM ask the run to stop after its current iteration (``received`` names the
-    signal); a second one restores the previous handlers and raises :class:`KeyboardInterrupt` at once. Outside
-    the main thread (where Python cannot install handlers) it does nothing, and a signal that is ignored stays
-    ignored. The previous handlers come back on exit."""
+    first). A later SIGINT (Ctrl-C pressed again) at least ``REPEAT_S`` seconds after the first signal restores
+    the previous handlers and raises :class:`KeyboardInterrupt` at once; other repeats are ignored, since senders
+    such as ``timeout`` deliver SIGTERM twice (to the process and to its group) and escalate with SIGKILL when
+    they mean it. Outside the main thread (where Python cannot install handlers) it does nothing, and a signal
+    that is ignored stays ignored. The previous handlers come back on exit."""
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
+    REPEAT_S = 1.0
+    """A second SIGINT sooner than this after the first signal is taken for the same request."""
 
     def __init__(self, enabled: bool = True):
         self.enabled = enabled and threading.current_thread() is threading.main_thread()
         self.received: str | None = None
+        self._at = 0.0
         self._previous: dict[int, Any] = {}
 
     def __enter__(self) -> StopSignals:
@@ -346,12 +351,14 @@ class StopSignals:
     def _handle(self, signum: int, frame: Any) -> None:
         name = signal.Signals(signum).name
         if self.received is not None:
-            self.__exit__()
-            raise KeyboardInterrupt(f"{name} again: stopped at once, the unfinished iteration is lost")
-        self.received = name
+            if signum == signal.SIGINT and time.monotonic() - self._at >= self.REPEAT_S:
+                self.__exit__()
+                raise KeyboardInterrupt(f"{name} again: stopped at once, the unfinished iteration is lost")
+            return
+        self.received, self._at = name, time.monotonic()
         try:  # os.write to standard error, not print: a handler may interrupt a print in progress
             os.write(2, f"\n{name} received: the run stops after the current iteration and writes its checkpoint; "
-                     "send it again to stop at once\n".encode())
+                     "press Ctrl-C again to stop at once\n".encode())
         except OSError:
             pass
 
