@@ -152,7 +152,18 @@ def _signal_at(iteration: int, *signals: int):
     return hook, seen
 
 
-def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs):
+@pytest.fixture
+def sigint_handled():
+    """SIGINT handled as in an interactive process (KeyboardInterrupt) for the test, whatever the test process
+    inherited: a shell starts background jobs (``cmd &``) with SIGINT ignored, which the run keeps ignored."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs, sigint_handled):
     """Ctrl-C (SIGINT) ends the run after the iteration it arrived in, with that iteration's hooks and its
     checkpoint (none was due: checkpoint_every is 100), and the handlers are restored; the resumed run equals
     the one that was never stopped."""
@@ -171,7 +182,7 @@ def test_a_signal_stops_the_run_after_its_iteration_and_the_resume_is_exact(runs
     assert _leaves_equal(straight.params, resumed.params) and _leaves_equal(straight.task, resumed.task)
 
 
-def test_a_second_ctrl_c_stops_at_once(tmp_path, monkeypatch):
+def test_a_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, sigint_handled):
     """SIGTERM asks for the stop after the iteration; a later SIGINT (Ctrl-C again) raises KeyboardInterrupt at
     once: the iteration is lost (no checkpoint was due) and the previous handlers come back."""
     from marladona.train.runner import StopSignals
@@ -190,6 +201,21 @@ def test_a_second_ctrl_c_stops_at_once(tmp_path, monkeypatch):
         train(dataclasses.replace(TINY, run_dir=str(tmp_path / "plain"), checkpoint_every=100), hooks=[hook],
               stop_on_signals=False)
     assert seen == [1]
+
+
+def test_an_ignored_sigint_stays_ignored(tmp_path):
+    """A process started with SIGINT ignored (a background job) keeps ignoring it during the run: SIGINT changes
+    nothing, SIGTERM still stops the run after its iteration, and SIGINT is ignored again afterwards."""
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        hook, seen = _signal_at(1, signal.SIGINT, signal.SIGTERM)
+        state, _ = train(dataclasses.replace(TINY, run_dir=str(tmp_path / "run"), checkpoint_every=100),
+                         hooks=[hook])
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert seen == [1] and int(state.iteration) == 1
+    assert [p.name for p in ckpt_lib.list_checkpoints(tmp_path / "run")] == ["iter_00000001"]
 
 
 def test_checkpoint_round_trip(runs, tmp_path):
