@@ -203,7 +203,7 @@ def test_a_second_ctrl_c_stops_at_once(tmp_path, monkeypatch, sigint_handled):
     assert seen == [1]
 
 
-def test_an_ignored_sigint_stays_ignored(tmp_path):
+def test_an_ignored_sigint_stays_ignored(tmp_path, capsys):
     """A process started with SIGINT ignored (a background job) keeps ignoring it during the run: SIGINT changes
     nothing, SIGTERM still stops the run after its iteration, and SIGINT is ignored again afterwards."""
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -216,6 +216,7 @@ def test_an_ignored_sigint_stays_ignored(tmp_path):
         signal.signal(signal.SIGINT, previous)
     assert seen == [1] and int(state.iteration) == 1
     assert [p.name for p in ckpt_lib.list_checkpoints(tmp_path / "run")] == ["iter_00000001"]
+    assert "iteration 1: stopped on SIGTERM" in capsys.readouterr().out  # not on the ignored SIGINT
 
 
 def test_checkpoint_round_trip(runs, tmp_path):
